@@ -1,0 +1,1 @@
+//! Mapping: BEV occupancy, frontiers, A* paths and the navigation topology

@@ -1,0 +1,120 @@
+//! `PerceptionNode`: the thin shell that feeds camera frames and container views of each
+//! tick to the core, in arrival order, and publishes one `ObjectObservations` for each.
+//!
+//! Inputs are buffered and handled in `on_tick` because odometry's key sorts after the
+//! camera's: by then the tick's pose is known and stamped on the observations.
+
+use std::sync::Arc;
+
+use cmar_msgs::{CameraFrame, ContainerView, Keys, Msg, Pose2};
+use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
+use tracing::debug;
+
+use crate::camera::CameraModel;
+use crate::perceive::{Perception, SeenRule};
+
+enum Pending {
+    Frame(Arc<CameraFrame>),
+    View(ContainerView),
+}
+
+pub struct PerceptionNode {
+    frame_key: String,
+    view_key: String,
+    odom_key: String,
+    objects_key: String,
+    core: Perception,
+    /// Latest odometry pose, or the pose under the latest camera before any odometry.
+    robot: Option<Pose2>,
+    odom_seen: bool,
+    pending: Vec<Pending>,
+}
+
+impl PerceptionNode {
+    pub const NAME: &'static str = "perception";
+
+    pub fn new(keys: &Keys, params: &Params) -> Self {
+        Self {
+            frame_key: keys.head_camera_frame(),
+            view_key: keys.container_view(),
+            odom_key: keys.odom(),
+            objects_key: keys.objects(),
+            core: Perception::new(SeenRule::from_params(&params.camera)),
+            robot: None,
+            odom_seen: false,
+            pending: Vec::new(),
+        }
+    }
+
+    pub fn core(&self) -> &Perception {
+        &self.core
+    }
+}
+
+impl Node for PerceptionNode {
+    fn spec(&self) -> NodeSpec {
+        NodeSpec::new(Self::NAME, Role::Robot)
+            .subscribe(self.frame_key.clone())
+            .subscribe(self.view_key.clone())
+            .subscribe(self.odom_key.clone())
+            .publish(self.objects_key.clone())
+    }
+
+    fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        match input.msg() {
+            Msg::CameraFrame(frame) if input.key == self.frame_key => {
+                // Refuse a bad frame here, so the error names its input and the tick's
+                // other inputs still go through.
+                frame.check_shape().map_err(|reason| {
+                    NodeError::Failed(format!("camera frame {}: {reason}", frame.seq))
+                })?;
+                CameraModel::new(&frame.intrinsics, &frame.camera_pose).map_err(|reason| {
+                    NodeError::Failed(format!("camera frame {}: {reason}", frame.seq))
+                })?;
+                self.pending.push(Pending::Frame(Arc::clone(frame)));
+            }
+            Msg::ContainerView(view) if input.key == self.view_key => {
+                self.pending.push(Pending::View(view.clone()));
+            }
+            Msg::Odometry(odom) if input.key == self.odom_key => {
+                self.robot = Some(odom.pose);
+                self.odom_seen = true;
+            }
+            other => {
+                return Err(NodeError::Unexpected {
+                    key: input.key.clone(),
+                    schema: other.schema().to_string(),
+                })
+            }
+        }
+        Ok(())
+    }
+
+    fn on_tick(&mut self, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        let mut first_error = None;
+        for pending in std::mem::take(&mut self.pending) {
+            match pending {
+                Pending::Frame(frame) => {
+                    let robot = self.robot.filter(|_| self.odom_seen);
+                    match self.core.observe_frame(&frame, robot) {
+                        Ok(obs) => {
+                            if !self.odom_seen {
+                                self.robot = Some(obs.robot);
+                            }
+                            debug!(seq = frame.seq, objects = obs.objects.len(), "frame");
+                            ctx.publish(self.objects_key.clone(), Msg::ObjectObservations(obs));
+                        }
+                        Err(e) => {
+                            first_error.get_or_insert(NodeError::Failed(e.to_string()));
+                        }
+                    }
+                }
+                Pending::View(view) => {
+                    let obs = self.core.observe_view(&view, self.robot.unwrap_or_default());
+                    ctx.publish(self.objects_key.clone(), Msg::ObjectObservations(obs));
+                }
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+}

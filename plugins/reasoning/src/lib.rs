@@ -1,0 +1,20 @@
+//! Reasoning: the `Planner` trait every search strategy implements (CMAR and the
+//! baselines), the baseline planners, and `PlannerNode`, which turns a planner's
+//! high-level decisions into actuation goals and owns the task's bookkeeping.
+
+pub mod greedy;
+pub mod node;
+pub mod oracle;
+pub mod planner;
+pub mod random;
+pub mod target;
+
+pub use greedy::GreedyPlanner;
+pub use node::{planner_by_name, PlannerNode, UnknownPlanner};
+pub use oracle::{OracleError, PathOracle, TableOracle};
+pub use planner::{
+    candidates, unsupported_target, Action, Belief, Blacklist, Candidate, Decision, Outcome,
+    PlanError, Planner, StepRecord, Usage, NOTHING_LEFT,
+};
+pub use random::RandomPlanner;
+pub use target::{category_matches, first_seen_target, matches_target, normalize_category};

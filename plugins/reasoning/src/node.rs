@@ -1,0 +1,466 @@
+//! `PlannerNode`: runs one task with a `Planner`. It owns the task's bookkeeping (the
+//! initial look-around, step and failure counts, the blacklist, success detection) and
+//! turns decisions into actuation goals; it never drives the base itself.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::f64::consts::TAU;
+use std::sync::Arc;
+
+use cmar_msgs::{
+    ActuationGoal, ActuationStatus, GoalKind, GoalState, Keys, MapTopology, Msg, ObservedObject,
+    PathGoal, PathRequest, PlanDecision, Pose2, TaskRequest, TaskState, TaskStatus,
+};
+use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
+use tracing::{info, warn};
+
+use crate::greedy::GreedyPlanner;
+use crate::oracle::{OracleError, PathOracle};
+use crate::planner::{Action, Belief, Blacklist, Outcome, Planner, StepRecord};
+use crate::random::RandomPlanner;
+use crate::target::first_seen_target;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown planner `{0}` (known: greedy, random)")]
+pub struct UnknownPlanner(pub String);
+
+/// The planner named in a config or on a command line.
+pub fn planner_by_name(name: &str, params: &Params) -> Result<Box<dyn Planner>, UnknownPlanner> {
+    match name {
+        "greedy" => Ok(Box::new(GreedyPlanner::new())),
+        "random" => Ok(Box::new(RandomPlanner::from_params(params))),
+        other => Err(UnknownPlanner(other.to_string())),
+    }
+}
+
+/// Where the task is.
+#[derive(Debug)]
+enum Phase {
+    /// The request arrived; the look-around goes out at this tick's end.
+    Start,
+    /// The initial 360° turn (MoMa-LLM protocol) is running.
+    LookAround { goal: u64 },
+    /// Ready for the next decision.
+    Ready,
+    /// A decision's goals are running: `current`, then `rest` in order.
+    Executing {
+        action: Action,
+        current: u64,
+        rest: VecDeque<GoalKind>,
+    },
+    Finished,
+}
+
+struct Task {
+    request: TaskRequest,
+    step_limit: u32,
+    state: TaskState,
+    phase: Phase,
+    steps: u32,
+    failures: u32,
+    opened: BTreeSet<u32>,
+    blacklist: Blacklist,
+    history: Vec<StepRecord>,
+}
+
+pub struct PlannerNode {
+    keys: Keys,
+    planner: Box<dyn Planner>,
+    default_step_limit: u32,
+    max_failures: u32,
+    /// Navigate tolerance for frontiers: within a body radius the camera sees past it.
+    explore_tolerance: f64,
+    robot: Pose2,
+    objects: BTreeMap<u32, ObservedObject>,
+    topology: Option<Arc<MapTopology>>,
+    statuses: Vec<ActuationStatus>,
+    task: Option<Task>,
+    next_goal: u64,
+}
+
+impl PlannerNode {
+    pub const NAME: &'static str = "reasoning";
+
+    pub fn new(keys: Keys, params: &Params, planner: Box<dyn Planner>) -> Self {
+        Self {
+            keys,
+            planner,
+            default_step_limit: params.planner.step_limit,
+            max_failures: params.planner.max_consecutive_failures,
+            explore_tolerance: params.fetch.radius,
+            robot: Pose2::default(),
+            objects: BTreeMap::new(),
+            topology: None,
+            statuses: Vec::new(),
+            task: None,
+            next_goal: 1,
+        }
+    }
+
+    pub fn greedy(keys: Keys, params: &Params) -> Self {
+        Self::new(keys, params, Box::new(GreedyPlanner::new()))
+    }
+
+    pub fn random(keys: Keys, params: &Params) -> Self {
+        Self::new(keys, params, Box::new(RandomPlanner::from_params(params)))
+    }
+
+    /// The current task state, if a task was requested.
+    pub fn task_state(&self) -> Option<&TaskState> {
+        self.task.as_ref().map(|t| &t.state)
+    }
+
+    fn merge(&mut self, obs: &[ObservedObject]) {
+        for o in obs {
+            match self.objects.get_mut(&o.instance) {
+                Some(known) => {
+                    // Seen and a visible handle are facts once established; open state,
+                    // box and category follow perception's latest estimate.
+                    known.seen |= o.seen;
+                    known.openable |= o.openable;
+                    known.open = o.open;
+                    known.bbox = o.bbox;
+                    known.pixels = o.pixels;
+                    known.category.clone_from(&o.category);
+                }
+                None => {
+                    self.objects.insert(o.instance, o.clone());
+                }
+            }
+        }
+    }
+
+    fn send_goal(&mut self, kind: GoalKind, ctx: &mut Ctx<'_>) -> u64 {
+        let id = self.next_goal;
+        self.next_goal += 1;
+        ctx.publish(self.keys.goal(), Msg::ActuationGoal(ActuationGoal { id, kind }));
+        id
+    }
+
+    fn finish(&mut self, state: TaskState, ctx: &mut Ctx<'_>) {
+        info!(?state, "task finished");
+        self.send_goal(GoalKind::Stop, ctx);
+        if let Some(task) = self.task.as_mut() {
+            task.state = state;
+            task.phase = Phase::Finished;
+        }
+    }
+
+    /// Applies this tick's actuation statuses to the running goal.
+    fn apply_statuses(&mut self, ctx: &mut Ctx<'_>) {
+        for status in std::mem::take(&mut self.statuses) {
+            let Some(task) = self.task.as_mut() else {
+                return;
+            };
+            let outcome = match &status.state {
+                GoalState::Active => continue,
+                GoalState::Succeeded => Outcome::Succeeded,
+                GoalState::Failed(reason) => Outcome::Failed(reason.clone()),
+            };
+            match &mut task.phase {
+                Phase::LookAround { goal } if *goal == status.goal_id => {
+                    if let Outcome::Failed(reason) = &outcome {
+                        warn!("initial look-around failed: {reason}");
+                    }
+                    task.phase = Phase::Ready;
+                }
+                Phase::Executing {
+                    action,
+                    current,
+                    rest,
+                } if *current == status.goal_id => {
+                    if outcome == Outcome::Succeeded {
+                        if let Some(next) = rest.pop_front() {
+                            *current = self.next_goal;
+                            self.send_goal(next, ctx);
+                            continue;
+                        }
+                    }
+                    let action = action.clone();
+                    self.end_step(action, outcome, ctx);
+                }
+                // A status of an older goal, or of the final Stop: not ours to act on.
+                _ => {}
+            }
+        }
+    }
+
+    fn end_step(&mut self, action: Action, outcome: Outcome, ctx: &mut Ctx<'_>) {
+        let max_failures = self.max_failures;
+        let Some(task) = self.task.as_mut() else {
+            return;
+        };
+        // Finished targets are blacklisted as well as failed ones: an explored frontier
+        // that stays on the map, or an inspected receptacle, has nothing more to show.
+        task.blacklist.add_target(&action);
+        let failed = match &outcome {
+            Outcome::Succeeded => {
+                if let Action::Open { instance } = action {
+                    task.opened.insert(instance);
+                }
+                task.failures = 0;
+                None
+            }
+            Outcome::Failed(reason) => {
+                task.failures += 1;
+                Some(reason.clone())
+            }
+        };
+        task.history.push(StepRecord {
+            step: task.steps,
+            action,
+            outcome,
+        });
+        task.phase = Phase::Ready;
+        if let Some(reason) = failed {
+            if task.failures >= max_failures {
+                let n = task.failures;
+                self.finish(
+                    TaskState::Failed(format!("{n} consecutive failures (last: {reason})")),
+                    ctx,
+                );
+            }
+        }
+    }
+
+    fn decide(&mut self, ctx: &mut Ctx<'_>) {
+        let Some(topology) = self.topology.clone() else {
+            return; // Nothing to plan over until mapping has published once.
+        };
+        let Some(task) = self.task.as_mut() else {
+            return;
+        };
+        if task.steps >= task.step_limit {
+            self.finish(TaskState::Failed("step limit".into()), ctx);
+            return;
+        }
+        let belief = Belief {
+            task: task.request.task,
+            target: task.request.target.clone(),
+            robot: self.robot,
+            objects: self.objects.clone(),
+            topology,
+            opened: task.opened.clone(),
+            blacklist: task.blacklist.clone(),
+            step: task.steps,
+            history: task.history.clone(),
+        };
+        let mut oracle = QueryOracle {
+            ctx: &mut *ctx,
+            key: self.keys.path(),
+            cache: BTreeMap::new(),
+        };
+        let decision = match self.planner.decide(&belief, &mut oracle) {
+            Ok(d) => d,
+            Err(e) => {
+                // A planner error (a failing path server, say) costs no step but counts
+                // as a failure, so a persistent fault still ends the task.
+                warn!(planner = self.planner.name(), "planning failed: {e}");
+                task.failures += 1;
+                if task.failures >= self.max_failures {
+                    self.finish(TaskState::Failed(format!("planner error: {e}")), ctx);
+                }
+                return;
+            }
+        };
+        task.steps += 1;
+        let step = task.steps;
+        info!(step, action = %decision.action, reason = %decision.reason, "decision");
+        ctx.publish(
+            self.keys.plan(),
+            Msg::PlanDecision(PlanDecision {
+                step,
+                action: decision.action.to_string(),
+                reason: decision.reason.clone(),
+            }),
+        );
+        let mut goals: VecDeque<GoalKind> = match &decision.action {
+            Action::Explore { centre } => [GoalKind::Navigate {
+                target: *centre,
+                tolerance: self.explore_tolerance,
+            }]
+            .into(),
+            Action::Open { instance } => [
+                GoalKind::Reach {
+                    instance: *instance,
+                },
+                GoalKind::Open {
+                    instance: *instance,
+                },
+            ]
+            .into(),
+            Action::Inspect { instance } => [GoalKind::Reach {
+                instance: *instance,
+            }]
+            .into(),
+            Action::Done => {
+                let instance = first_seen_target(&belief.target, &self.objects);
+                self.finish(TaskState::Done { instance }, ctx);
+                return;
+            }
+            Action::GiveUp(reason) => {
+                self.finish(TaskState::Failed(reason.clone()), ctx);
+                return;
+            }
+        };
+        let Some(first) = goals.pop_front() else {
+            return;
+        };
+        let current = self.send_goal(first, ctx);
+        if let Some(task) = self.task.as_mut() {
+            task.phase = Phase::Executing {
+                action: decision.action,
+                current,
+                rest: goals,
+            };
+        }
+    }
+}
+
+impl Node for PlannerNode {
+    fn spec(&self) -> NodeSpec {
+        NodeSpec::new(Self::NAME, Role::Robot)
+            .subscribe(self.keys.task_request())
+            .subscribe(self.keys.objects())
+            .subscribe(self.keys.topology())
+            .subscribe(self.keys.actuation_status())
+            .subscribe(self.keys.odom())
+            .publish(self.keys.goal())
+            .publish(self.keys.task_status())
+            .publish(self.keys.plan())
+            .query(self.keys.path())
+    }
+
+    fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        match input.msg() {
+            Msg::TaskRequest(req) if input.key == self.keys.task_request() => {
+                info!(target = ?req.target, "task requested");
+                let step_limit = if req.step_limit > 0 {
+                    req.step_limit
+                } else {
+                    self.default_step_limit
+                };
+                self.task = Some(Task {
+                    request: req.clone(),
+                    step_limit,
+                    state: TaskState::Running,
+                    phase: Phase::Start,
+                    steps: 0,
+                    failures: 0,
+                    opened: BTreeSet::new(),
+                    blacklist: Blacklist::default(),
+                    history: Vec::new(),
+                });
+                // Statuses of an earlier task's goals must not leak into this one.
+                self.statuses.clear();
+            }
+            Msg::ObjectObservations(obs) if input.key == self.keys.objects() => {
+                self.merge(&obs.objects);
+            }
+            Msg::MapTopology(topo) if input.key == self.keys.topology() => {
+                self.topology = Some(topo.clone());
+            }
+            Msg::ActuationStatus(s) if input.key == self.keys.actuation_status() => {
+                self.statuses.push(s.clone());
+            }
+            Msg::Odometry(odom) if input.key == self.keys.odom() => self.robot = odom.pose,
+            other => {
+                return Err(NodeError::Unexpected {
+                    key: input.key.clone(),
+                    schema: other.schema().to_string(),
+                })
+            }
+        }
+        Ok(())
+    }
+
+    fn on_tick(&mut self, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        if self.task.is_none() {
+            return Ok(());
+        }
+        self.apply_statuses(ctx);
+        let running = self.task.as_ref().is_some_and(|t| !t.state.is_terminal());
+        if running {
+            // Success is checked every tick, not only between steps: the paper stops the
+            // search "immediately ... upon visual acquisition of the target".
+            let target = self.task.as_ref().map(|t| t.request.target.clone());
+            if let Some(instance) = target.and_then(|t| first_seen_target(&t, &self.objects)) {
+                self.finish(
+                    TaskState::Done {
+                        instance: Some(instance),
+                    },
+                    ctx,
+                );
+            }
+        }
+        match self.task.as_ref().map(|t| &t.phase) {
+            Some(Phase::Start) => {
+                let goal = self.send_goal(GoalKind::Turn { angle: TAU }, ctx);
+                if let Some(task) = self.task.as_mut() {
+                    task.phase = Phase::LookAround { goal };
+                }
+            }
+            Some(Phase::Ready) => self.decide(ctx),
+            _ => {}
+        }
+        if let Some(task) = &self.task {
+            let usage = self.planner.usage();
+            ctx.publish(
+                self.keys.task_status(),
+                Msg::TaskStatus(TaskStatus {
+                    state: task.state.clone(),
+                    steps: task.steps,
+                    reasoner_calls: usage.calls,
+                    tokens: usage.tokens,
+                }),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// `PathOracle` over `map/path` queries from this tick's context, cached per decision
+/// (planners often ask the same path twice).
+struct QueryOracle<'c, 'a> {
+    ctx: &'c mut Ctx<'a>,
+    key: String,
+    cache: BTreeMap<(u64, u64, GoalKey), Option<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum GoalKey {
+    Point(u64, u64),
+    Object(u32),
+}
+
+impl PathOracle for QueryOracle<'_, '_> {
+    fn length(&mut self, from: [f64; 2], goal: &PathGoal) -> Result<Option<f64>, OracleError> {
+        let goal_key = match goal {
+            PathGoal::Point(p) => GoalKey::Point(p[0].to_bits(), p[1].to_bits()),
+            PathGoal::Object(i) => GoalKey::Object(*i),
+        };
+        let key = (from[0].to_bits(), from[1].to_bits(), goal_key);
+        if let Some(l) = self.cache.get(&key) {
+            return Ok(*l);
+        }
+        let request = Msg::PathRequest(PathRequest {
+            from,
+            goal: goal.clone(),
+        });
+        let length = match self.ctx.query(&self.key, Some(request)) {
+            Ok(Msg::PathReply(reply)) => reply.length,
+            Ok(other) => {
+                return Err(OracleError(format!(
+                    "`{}` answered with {}",
+                    self.key,
+                    other.schema()
+                )))
+            }
+            Err(e) => return Err(OracleError(e.to_string())),
+        };
+        self.cache.insert(key, length);
+        Ok(length)
+    }
+}
+
+#[cfg(test)]
+mod tests;

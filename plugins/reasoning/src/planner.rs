@@ -1,0 +1,343 @@
+//! The contract every planner shares (CMAR and each baseline): a read-only `Belief` and a
+//! `PathOracle` in, one high-level `Decision` out. Planners never publish, keep time or
+//! track goals; the planner node does that, so every strategy is judged on equal terms.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::sync::Arc;
+
+use cmar_msgs::{Frontier, MapTopology, ObservedObject, PathGoal, Pose2, TargetSpec, TaskKind};
+
+use crate::oracle::{OracleError, PathOracle};
+use crate::target::{first_seen_target, matches_target};
+
+/// The reason a baseline gives up with once no frontier or closed object is left.
+pub const NOTHING_LEFT: &str = "nothing left to explore";
+
+/// A macro action (the paper's §III-B action space, minus area inspection for now).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Drive to a frontier centre.
+    Explore { centre: [f64; 2] },
+    /// Go to an articulated object and open it.
+    Open { instance: u32 },
+    /// Go to an (open) receptacle and look at it.
+    Inspect { instance: u32 },
+    /// The target has been found: call done().
+    Done,
+    /// Stop searching, with the reason.
+    GiveUp(String),
+}
+
+impl fmt::Display for Action {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Action::Explore { centre } => write!(f, "explore({:.2}, {:.2})", centre[0], centre[1]),
+            Action::Open { instance } => write!(f, "open({instance})"),
+            Action::Inspect { instance } => write!(f, "inspect({instance})"),
+            Action::Done => write!(f, "done()"),
+            Action::GiveUp(reason) => write!(f, "give_up({reason})"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    pub action: Action,
+    /// Why, for logs and `reasoning/plan`.
+    pub reason: String,
+}
+
+impl Decision {
+    pub fn new(action: Action, reason: impl Into<String>) -> Self {
+        Self {
+            action,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// How one executed high-level step ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Succeeded,
+    Failed(String),
+}
+
+/// One executed step, kept for planners that reason over their history (MoMa-LLM shows
+/// the last five).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    pub step: u32,
+    pub action: Action,
+    pub outcome: Outcome,
+}
+
+/// Targets not to propose again: failed ones, and finished ones (an explored frontier
+/// that is still on the map, an inspected receptacle).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Blacklist {
+    objects: BTreeSet<u32>,
+    points: Vec<[f64; 2]>,
+}
+
+impl Blacklist {
+    /// Frontier ids are not stable across map updates, so frontiers are blacklisted by
+    /// position: any frontier centre this close to a blacklisted point is skipped.
+    pub const POINT_RADIUS: f64 = 0.5;
+
+    pub fn add_object(&mut self, instance: u32) {
+        self.objects.insert(instance);
+    }
+
+    pub fn add_point(&mut self, p: [f64; 2]) {
+        self.points.push(p);
+    }
+
+    /// Blacklists whatever `action` targeted (nothing for Done / GiveUp).
+    pub fn add_target(&mut self, action: &Action) {
+        match action {
+            Action::Explore { centre } => self.add_point(*centre),
+            Action::Open { instance } | Action::Inspect { instance } => self.add_object(*instance),
+            Action::Done | Action::GiveUp(_) => {}
+        }
+    }
+
+    pub fn contains_object(&self, instance: u32) -> bool {
+        self.objects.contains(&instance)
+    }
+
+    pub fn contains_point(&self, p: [f64; 2]) -> bool {
+        let r2 = Self::POINT_RADIUS * Self::POINT_RADIUS;
+        self.points
+            .iter()
+            .any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) <= r2)
+    }
+
+    pub fn objects(&self) -> &BTreeSet<u32> {
+        &self.objects
+    }
+
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.points
+    }
+}
+
+/// Everything a planner may know: the robot's own observations, never ground truth.
+#[derive(Debug, Clone)]
+pub struct Belief {
+    pub task: TaskKind,
+    pub target: TargetSpec,
+    pub robot: Pose2,
+    /// Every object observed so far, merged per instance (seen and openable are sticky).
+    pub objects: BTreeMap<u32, ObservedObject>,
+    /// The latest topology from mapping (frontiers, graph, rooms).
+    pub topology: Arc<MapTopology>,
+    /// Objects this task has opened.
+    pub opened: BTreeSet<u32>,
+    pub blacklist: Blacklist,
+    /// High-level steps taken so far.
+    pub step: u32,
+    pub history: Vec<StepRecord>,
+}
+
+impl Belief {
+    pub fn new(task: TaskKind, target: TargetSpec) -> Self {
+        Self {
+            task,
+            target,
+            robot: Pose2::default(),
+            objects: BTreeMap::new(),
+            topology: Arc::new(MapTopology::default()),
+            opened: BTreeSet::new(),
+            blacklist: Blacklist::default(),
+            step: 0,
+            history: Vec::new(),
+        }
+    }
+
+    pub fn frontiers(&self) -> &[Frontier] {
+        &self.topology.frontiers
+    }
+
+    pub fn is_target(&self, category: &str) -> bool {
+        matches_target(&self.target, category)
+    }
+
+    /// The lowest seen instance of the target, if any.
+    pub fn seen_target(&self) -> Option<u32> {
+        first_seen_target(&self.target, &self.objects)
+    }
+}
+
+/// What a planner spent on reasoners, for `TaskStatus`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Usage {
+    pub calls: u32,
+    pub tokens: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error(transparent)]
+    Oracle(#[from] OracleError),
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// A search strategy. `decide` is called once per high-level step, only when no goal is
+/// running and the target has not been seen.
+pub trait Planner: Send {
+    fn name(&self) -> &str;
+
+    fn decide(
+        &mut self,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Decision, PlanError>;
+
+    /// Reasoner calls and tokens spent so far (zero for heuristic planners).
+    fn usage(&self) -> Usage {
+        Usage::default()
+    }
+}
+
+/// One actionable target of the baselines' action set: frontiers and closed objects.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Candidate {
+    Frontier { id: u32, centre: [f64; 2] },
+    Object { instance: u32 },
+}
+
+impl Candidate {
+    pub fn action(&self) -> Action {
+        match self {
+            Candidate::Frontier { centre, .. } => Action::Explore { centre: *centre },
+            Candidate::Object { instance } => Action::Open {
+                instance: *instance,
+            },
+        }
+    }
+
+    pub fn path_goal(&self) -> PathGoal {
+        match self {
+            Candidate::Frontier { centre, .. } => PathGoal::Point(*centre),
+            Candidate::Object { instance } => PathGoal::Object(*instance),
+        }
+    }
+}
+
+impl fmt::Display for Candidate {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Candidate::Frontier { id, centre } => {
+                write!(f, "frontier {id} at ({:.2}, {:.2})", centre[0], centre[1])
+            }
+            Candidate::Object { instance } => write!(f, "closed object {instance}"),
+        }
+    }
+}
+
+/// The frontiers and closed openable objects not blacklisted, in a fixed order (frontiers
+/// by id, then objects by instance) so that planners tie-break reproducibly.
+pub fn candidates(belief: &Belief) -> Vec<Candidate> {
+    let mut frontiers: Vec<&Frontier> = belief
+        .frontiers()
+        .iter()
+        .filter(|f| !belief.blacklist.contains_point(f.centre))
+        .collect();
+    frontiers.sort_by_key(|f| f.id);
+    let objects = belief.objects.values().filter(|o| {
+        o.openable
+            && !o.open
+            && !belief.opened.contains(&o.instance)
+            && !belief.blacklist.contains_object(o.instance)
+    });
+    frontiers
+        .into_iter()
+        .map(|f| Candidate::Frontier {
+            id: f.id,
+            centre: f.centre,
+        })
+        .chain(objects.map(|o| Candidate::Object {
+            instance: o.instance,
+        }))
+        .collect()
+}
+
+/// The decision for targets a planner cannot handle yet (instructions need a reasoner).
+pub fn unsupported_target(belief: &Belief) -> Option<Decision> {
+    match &belief.target {
+        TargetSpec::Category(_) => None,
+        TargetSpec::Instruction(text) => Some(Decision::new(
+            Action::GiveUp("instruction targets are not supported yet".into()),
+            format!("cannot ground the instruction `{text}` without a reasoner"),
+        )),
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use cmar_msgs::{Aabb3, FrontierKind};
+
+    pub fn frontier(id: u32, centre: [f64; 2]) -> Frontier {
+        Frontier {
+            id,
+            centre,
+            cells: 10,
+            kind: FrontierKind::Within,
+            room: None,
+        }
+    }
+
+    pub fn object(instance: u32, category: &str, openable: bool, open: bool) -> ObservedObject {
+        ObservedObject {
+            instance,
+            category: category.into(),
+            bbox: Aabb3 {
+                min: [0.0; 3],
+                max: [1.0; 3],
+            },
+            openable,
+            open,
+            pixels: 100,
+            seen: false,
+        }
+    }
+
+    pub fn belief(frontiers: Vec<Frontier>, objects: Vec<ObservedObject>) -> Belief {
+        let mut b = Belief::new(TaskKind::Ios, TargetSpec::Category("apple".into()));
+        b.topology = Arc::new(MapTopology {
+            frontiers,
+            ..Default::default()
+        });
+        b.objects = objects.into_iter().map(|o| (o.instance, o)).collect();
+        b
+    }
+
+    #[test]
+    fn candidates_are_frontiers_and_closed_openables_not_blacklisted() {
+        let mut b = belief(
+            vec![frontier(2, [5.0, 0.0]), frontier(1, [1.0, 0.0])],
+            vec![
+                object(10, "fridge", true, false),
+                object(11, "cabinet", true, true),
+                object(12, "table", false, false),
+                object(13, "drawer", true, false),
+            ],
+        );
+        b.blacklist.add_object(13);
+        b.blacklist.add_point([5.2, 0.1]);
+        assert_eq!(
+            candidates(&b),
+            vec![
+                Candidate::Frontier {
+                    id: 1,
+                    centre: [1.0, 0.0]
+                },
+                Candidate::Object { instance: 10 },
+            ]
+        );
+    }
+}

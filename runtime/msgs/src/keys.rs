@@ -1,0 +1,332 @@
+//! The key-expression contract, version 1: every key of a robot is built here from the
+//! robot id, and every key names the one schema its payloads carry. No other module
+//! spells a key.
+//!
+//! | key (under `cmar/<robot>/`)  | schema            | published by           |
+//! |------------------------------|-------------------|------------------------|
+//! | `sensors/head_camera/frame`  | CameraFrame       | bridge                 |
+//! | `sensors/odom`               | Odometry          | bridge                 |
+//! | `sensors/container_view`     | ContainerView     | bridge                 |
+//! | `perception/objects`         | ObjectObservations| perception             |
+//! | `map/bev`                    | BevMap            | mapping                |
+//! | `map/topology`               | MapTopology       | mapping                |
+//! | `map/path` (queryable)       | PathRequest → PathReply | mapping          |
+//! | `reasoning/plan`             | PlanDecision      | reasoning              |
+//! | `actuation/goal`             | ActuationGoal     | reasoning              |
+//! | `actuation/cmd_vel`          | CmdVel            | actuation              |
+//! | `actuation/articulate`       | Articulate        | actuation              |
+//! | `actuation/status`           | ActuationStatus   | actuation              |
+//! | `task/request`               | TaskRequest       | operator / supervisor  |
+//! | `task/status`                | TaskStatus        | reasoning              |
+//! | `sim/control` (queryable)    | SimControl → SimReply | bridge only        |
+//! | `sim/ground_truth` (queryable)| → GroundTruth    | bridge only (metrics)  |
+//! | `tick/<node>`                | TickDone          | every node             |
+//! | `diag/<name>`                | Blob              | tests and benchmarks   |
+//! | `alive/<node>`               | liveliness token  | every node             |
+//!
+//! Edge services live outside the robot: `cmar/llm/<name>/chat`, `cmar/llm/<name>/alive`.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// Version of this contract; bump it when a key or a schema changes incompatibly.
+pub const CONTRACT_VERSION: u16 = 1;
+
+/// The schema of a payload. Its name and version travel in the zenoh `Encoding`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Schema {
+    CameraFrame,
+    Odometry,
+    ContainerView,
+    ObjectObservations,
+    BevMap,
+    MapTopology,
+    PathRequest,
+    PathReply,
+    PlanDecision,
+    ActuationGoal,
+    CmdVel,
+    Articulate,
+    ActuationStatus,
+    TaskRequest,
+    TaskStatus,
+    SimControl,
+    SimReply,
+    GroundTruth,
+    Blob,
+    TickDone,
+}
+
+impl Schema {
+    pub const ALL: [Schema; 20] = [
+        Schema::CameraFrame,
+        Schema::Odometry,
+        Schema::ContainerView,
+        Schema::ObjectObservations,
+        Schema::BevMap,
+        Schema::MapTopology,
+        Schema::PathRequest,
+        Schema::PathReply,
+        Schema::PlanDecision,
+        Schema::ActuationGoal,
+        Schema::CmdVel,
+        Schema::Articulate,
+        Schema::ActuationStatus,
+        Schema::TaskRequest,
+        Schema::TaskStatus,
+        Schema::SimControl,
+        Schema::SimReply,
+        Schema::GroundTruth,
+        Schema::Blob,
+        Schema::TickDone,
+    ];
+
+    /// The schema's name on the wire, e.g. `cmar.Odometry`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Schema::CameraFrame => "cmar.CameraFrame",
+            Schema::Odometry => "cmar.Odometry",
+            Schema::ContainerView => "cmar.ContainerView",
+            Schema::ObjectObservations => "cmar.ObjectObservations",
+            Schema::BevMap => "cmar.BevMap",
+            Schema::MapTopology => "cmar.MapTopology",
+            Schema::PathRequest => "cmar.PathRequest",
+            Schema::PathReply => "cmar.PathReply",
+            Schema::PlanDecision => "cmar.PlanDecision",
+            Schema::ActuationGoal => "cmar.ActuationGoal",
+            Schema::CmdVel => "cmar.CmdVel",
+            Schema::Articulate => "cmar.Articulate",
+            Schema::ActuationStatus => "cmar.ActuationStatus",
+            Schema::TaskRequest => "cmar.TaskRequest",
+            Schema::TaskStatus => "cmar.TaskStatus",
+            Schema::SimControl => "cmar.SimControl",
+            Schema::SimReply => "cmar.SimReply",
+            Schema::GroundTruth => "cmar.GroundTruth",
+            Schema::Blob => "cmar.Blob",
+            Schema::TickDone => "cmar.TickDone",
+        }
+    }
+
+    /// Version of the schema's layout.
+    pub fn version(self) -> u16 {
+        CONTRACT_VERSION
+    }
+
+    /// Parses `cmar.Name/V` as written by [`fmt::Display`].
+    pub fn parse(text: &str) -> Option<(Schema, u16)> {
+        let (name, version) = text.split_once('/')?;
+        let version: u16 = version.parse().ok()?;
+        let schema = Schema::ALL.into_iter().find(|s| s.name() == name)?;
+        Some((schema, version))
+    }
+}
+
+impl fmt::Display for Schema {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.name(), self.version())
+    }
+}
+
+/// A key-expression error: a robot or node id that is not a single plain chunk.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a valid id: use letters, digits, `_` and `-` only")]
+pub struct InvalidId(pub String);
+
+fn check_id(id: &str) -> Result<(), InvalidId> {
+    let ok = !id.is_empty()
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(InvalidId(id.to_string()))
+    }
+}
+
+/// Builds every key of one robot. Cheap to clone.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    root: String,
+}
+
+/// Key suffixes under the robot root, with their schema.
+const TOPICS: &[(&str, Schema)] = &[
+    ("sensors/head_camera/frame", Schema::CameraFrame),
+    ("sensors/odom", Schema::Odometry),
+    ("sensors/container_view", Schema::ContainerView),
+    ("perception/objects", Schema::ObjectObservations),
+    ("map/bev", Schema::BevMap),
+    ("map/topology", Schema::MapTopology),
+    ("reasoning/plan", Schema::PlanDecision),
+    ("actuation/goal", Schema::ActuationGoal),
+    ("actuation/cmd_vel", Schema::CmdVel),
+    ("actuation/articulate", Schema::Articulate),
+    ("actuation/status", Schema::ActuationStatus),
+    ("task/request", Schema::TaskRequest),
+    ("task/status", Schema::TaskStatus),
+];
+
+impl Keys {
+    pub fn new(robot: &str) -> Result<Self, InvalidId> {
+        check_id(robot)?;
+        Ok(Self {
+            root: format!("cmar/{robot}"),
+        })
+    }
+
+    fn key(&self, suffix: &str) -> String {
+        format!("{}/{suffix}", self.root)
+    }
+
+    /// `cmar/<robot>`.
+    pub fn root(&self) -> &str {
+        &self.root
+    }
+
+    pub fn head_camera_frame(&self) -> String {
+        self.key("sensors/head_camera/frame")
+    }
+    pub fn odom(&self) -> String {
+        self.key("sensors/odom")
+    }
+    pub fn container_view(&self) -> String {
+        self.key("sensors/container_view")
+    }
+    pub fn objects(&self) -> String {
+        self.key("perception/objects")
+    }
+    pub fn bev(&self) -> String {
+        self.key("map/bev")
+    }
+    pub fn topology(&self) -> String {
+        self.key("map/topology")
+    }
+    pub fn path(&self) -> String {
+        self.key("map/path")
+    }
+    pub fn plan(&self) -> String {
+        self.key("reasoning/plan")
+    }
+    pub fn goal(&self) -> String {
+        self.key("actuation/goal")
+    }
+    pub fn cmd_vel(&self) -> String {
+        self.key("actuation/cmd_vel")
+    }
+    pub fn articulate(&self) -> String {
+        self.key("actuation/articulate")
+    }
+    pub fn actuation_status(&self) -> String {
+        self.key("actuation/status")
+    }
+    pub fn task_request(&self) -> String {
+        self.key("task/request")
+    }
+    pub fn task_status(&self) -> String {
+        self.key("task/status")
+    }
+    pub fn sim_control(&self) -> String {
+        self.key("sim/control")
+    }
+    pub fn ground_truth(&self) -> String {
+        self.key("sim/ground_truth")
+    }
+    /// Everything under `sim/`: only bridges and metrics may touch it.
+    pub fn sim_all(&self) -> String {
+        self.key("sim/**")
+    }
+    pub fn tick(&self, node: &str) -> Result<String, InvalidId> {
+        check_id(node)?;
+        Ok(self.key(&format!("tick/{node}")))
+    }
+    /// Every node's tick marker.
+    pub fn tick_all(&self) -> String {
+        self.key("tick/*")
+    }
+    pub fn diag(&self, name: &str) -> Result<String, InvalidId> {
+        check_id(name)?;
+        Ok(self.key(&format!("diag/{name}")))
+    }
+    pub fn alive(&self, node: &str) -> Result<String, InvalidId> {
+        check_id(node)?;
+        Ok(self.key(&format!("alive/{node}")))
+    }
+    pub fn alive_all(&self) -> String {
+        self.key("alive/*")
+    }
+
+    /// The node name inside a `tick/<node>` or `alive/<node>` key of this robot.
+    pub fn node_of<'a>(&self, key: &'a str, kind: &str) -> Option<&'a str> {
+        let rest = key.strip_prefix(self.root.as_str())?.strip_prefix('/')?;
+        rest.strip_prefix(kind)?.strip_prefix('/')
+    }
+
+    /// The schema that payloads published on `key` must carry, if `key` is in the contract.
+    pub fn schema_of(&self, key: &str) -> Option<Schema> {
+        let rest = key.strip_prefix(self.root.as_str())?.strip_prefix('/')?;
+        if let Some((_, schema)) = TOPICS.iter().find(|(suffix, _)| *suffix == rest) {
+            return Some(*schema);
+        }
+        let (head, tail) = rest.split_once('/')?;
+        if check_id(tail).is_err() {
+            return None;
+        }
+        match head {
+            "tick" => Some(Schema::TickDone),
+            "diag" => Some(Schema::Blob),
+            _ => None,
+        }
+    }
+}
+
+/// Edge-side keys of one LLM service.
+pub fn llm_chat(name: &str) -> Result<String, InvalidId> {
+    check_id(name)?;
+    Ok(format!("cmar/llm/{name}/chat"))
+}
+
+pub fn llm_alive(name: &str) -> Result<String, InvalidId> {
+    check_id(name)?;
+    Ok(format!("cmar/llm/{name}/alive"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_topic_maps_back_to_its_schema() {
+        let keys = Keys::new("fetch1").unwrap();
+        assert_eq!(keys.schema_of(&keys.odom()), Some(Schema::Odometry));
+        assert_eq!(
+            keys.schema_of(&keys.head_camera_frame()),
+            Some(Schema::CameraFrame)
+        );
+        assert_eq!(
+            keys.schema_of(&keys.tick("mapping").unwrap()),
+            Some(Schema::TickDone)
+        );
+        assert_eq!(keys.schema_of("cmar/other/sensors/odom"), None);
+        assert_eq!(keys.schema_of("cmar/fetch1/unknown"), None);
+        assert_eq!(keys.node_of("cmar/fetch1/alive/sim", "alive"), Some("sim"));
+    }
+
+    #[test]
+    fn ids_with_wildcards_or_slashes_are_refused() {
+        assert!(Keys::new("a/b").is_err());
+        assert!(Keys::new("*").is_err());
+        assert!(Keys::new("").is_err());
+        let keys = Keys::new("r").unwrap();
+        assert!(keys.tick("x$y").is_err());
+    }
+
+    #[test]
+    fn schema_text_round_trips() {
+        for s in Schema::ALL {
+            assert_eq!(Schema::parse(&s.to_string()), Some((s, s.version())));
+        }
+        assert_eq!(Schema::parse("cmar.Nope/1"), None);
+    }
+}

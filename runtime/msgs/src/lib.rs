@@ -1,0 +1,15 @@
+//! The cmar data flow as plain data: message types, the key-expression contract and the
+//! wire codecs. This crate knows nothing of zenoh, so every plugin can depend on it and
+//! stay quick to build and test.
+
+pub mod codec;
+pub mod geometry;
+pub mod keys;
+pub mod msg;
+pub mod types;
+
+pub use codec::{decode, encode, CodecError, Format, WireEncoding};
+pub use geometry::{Aabb3, Pose2, Pose3};
+pub use keys::{Keys, Schema};
+pub use msg::{Msg, Stamped};
+pub use types::*;

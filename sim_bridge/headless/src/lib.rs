@@ -1,0 +1,1 @@
+//! Headless simulator bridge: scene spec, kinematic Fetch, ray-cast head camera, metrics
