@@ -249,6 +249,10 @@ impl Keys {
         check_id(name)?;
         Ok(self.key(&format!("diag/{name}")))
     }
+    /// Every diagnostic key.
+    pub fn diag_all(&self) -> String {
+        self.key("diag/*")
+    }
     pub fn alive(&self, node: &str) -> Result<String, InvalidId> {
         check_id(node)?;
         Ok(self.key(&format!("alive/{node}")))

@@ -57,6 +57,8 @@ pub struct CameraFrame {
     pub intrinsics: Intrinsics,
     /// Camera-to-world pose of the optical frame (x right, y down, z forward).
     pub camera_pose: Pose3,
+    // serde_bytes: one length + the bytes, the same layout, without a call per byte.
+    #[serde(with = "serde_bytes")]
     pub rgb: Vec<u8>,
     pub depth: Vec<f32>,
     pub segmentation: Vec<u32>,
@@ -160,6 +162,7 @@ pub struct BevMap {
     pub width: u32,
     pub height: u32,
     /// `Cell` values as bytes.
+    #[serde(with = "serde_bytes")]
     pub cells: Vec<u8>,
 }
 
@@ -378,6 +381,7 @@ pub struct GroundTruth {
 /// Opaque bytes on a diagnostic key (benchmarks, tests).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Blob {
+    #[serde(with = "serde_bytes")]
     pub bytes: Vec<u8>,
 }
 

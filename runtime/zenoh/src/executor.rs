@@ -20,7 +20,7 @@ use zenoh::query::Query;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
-use crate::scheduler::TickScheduler;
+use crate::scheduler::{Clock, TickScheduler};
 use crate::wire::{to_wire, RejectLog};
 
 /// Knobs of one node's run.
@@ -28,12 +28,14 @@ use crate::wire::{to_wire, RejectLog};
 pub struct RunOptions {
     /// How long a query from the node may wait for its reply.
     pub query_timeout: Duration,
+    pub clock: Clock,
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
         Self {
             query_timeout: Duration::from_secs(10),
+            clock: Clock::Simulated,
         }
     }
 }
@@ -52,7 +54,8 @@ enum Event {
     Sample {
         key: String,
         encoding: String,
-        bytes: Vec<u8>,
+        // The payload as zenoh holds it: decoded on the node's thread without a copy.
+        payload: zenoh::bytes::ZBytes,
     },
     Query(Query),
     Alive {
@@ -175,7 +178,7 @@ fn forward_sample(tx: Sender<Event>) -> impl Fn(zenoh::sample::Sample) + Send + 
         let _ = tx.send(Event::Sample {
             key: sample.key_expr().as_str().to_string(),
             encoding: sample.encoding().to_string(),
-            bytes: sample.payload().to_bytes().into_owned(),
+            payload: sample.payload().clone(),
         });
     }
 }
@@ -262,6 +265,7 @@ impl Shell {
             .wait()
             .map_err(|e| z("declaring liveliness token", &alive_key, e))?;
         info!(node = %name, "up");
+        let clock = options.clock;
         Ok(Self {
             node,
             graph,
@@ -276,7 +280,7 @@ impl Shell {
             tick_publisher,
             seqs: BTreeMap::new(),
             rejects: RejectLog::default(),
-            scheduler: TickScheduler::new(me),
+            scheduler: TickScheduler::new(me, clock),
             pending_queries: Vec::new(),
             processed: None,
             alive: BTreeMap::new(),
@@ -289,9 +293,24 @@ impl Shell {
         })
     }
 
+    /// A source starts only once every node it feeds directly is alive, so that none
+    /// misses tick 0 (a node's token is declared after its subscriptions).
+    fn consumers_alive(&self) -> bool {
+        (0..self.graph.len())
+            .filter(|&c| self.graph.upstreams(c).iter().any(|u| u.node == self.me))
+            .all(|c| self.alive.get(&self.graph.spec(c).name) == Some(&true))
+    }
+
     fn run(mut self) -> Result<RunReport> {
         let mut ticks = 0;
+        let gate = self.graph.is_source(self.me);
         while !self.stop.load(Ordering::SeqCst) {
+            if gate && ticks == 0 && !self.consumers_alive() {
+                if let Ok(event) = self.events.recv_timeout(Duration::from_millis(20)) {
+                    self.handle(event);
+                }
+                continue;
+            }
             // Run every tick that is ready before blocking again.
             while !self.halted
                 && self
@@ -302,7 +321,9 @@ impl Shell {
                 ticks += 1;
             }
             self.serve_ready_queries();
-            match self.events.recv_timeout(Duration::from_millis(50)) {
+            // A source paces itself (is_idle): poll it often; others wake on input.
+            let wait = if self.graph.is_source(self.me) { 1 } else { 50 };
+            match self.events.recv_timeout(Duration::from_millis(wait)) {
                 Ok(event) => self.handle(event),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
@@ -329,8 +350,9 @@ impl Shell {
             Event::Sample {
                 key,
                 encoding,
-                bytes,
+                payload,
             } => {
+                let bytes = payload.to_bytes();
                 let Some(stamped) =
                     self.rejects
                         .decode(&self.name, &self.keys, &key, &encoding, &bytes)
@@ -344,6 +366,7 @@ impl Shell {
             }
             Event::Query(query) => self.accept_query(query),
             Event::Alive { node, present } => {
+                debug!(node = %self.name, peer = %node, present, "liveliness");
                 let was = self.alive.insert(node.clone(), present);
                 let upstream = self
                     .graph

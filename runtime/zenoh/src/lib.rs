@@ -13,3 +13,4 @@ pub mod wire;
 pub use config::{load_zenoh_config, ZenohConfigError};
 pub use executor::{run_node, NodeHandle, RunOptions, RunReport};
 pub use observer::Observer;
+pub use scheduler::Clock;

@@ -11,8 +11,20 @@ use std::collections::BTreeMap;
 use cmar_msgs::{Msg, Stamped};
 use cmar_node::{graph::intersects, Graph, Input};
 
+/// Where ticks come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clock {
+    /// The bridge's simulated clock: every edge is waited for, runs are reproducible.
+    Simulated,
+    /// Wall-clock ticks, as on hardware: a node runs a tick as soon as inputs arrive (a
+    /// source, whenever it is not idle), waiting for no marker, so a lost message or a
+    /// missing peer never stalls the loop and latency is the transport's.
+    WallClock,
+}
+
 pub struct TickScheduler {
     me: usize,
+    clock: Clock,
     /// The next tick to run.
     next: u64,
     /// `(upstream, tick)` -> messages announced on keys this node subscribes to.
@@ -25,9 +37,10 @@ pub struct TickScheduler {
 }
 
 impl TickScheduler {
-    pub fn new(me: usize) -> Self {
+    pub fn new(me: usize, clock: Clock) -> Self {
         Self {
             me,
+            clock,
             next: 0,
             announced: BTreeMap::new(),
             received: BTreeMap::new(),
@@ -77,6 +90,9 @@ impl TickScheduler {
         if graph.is_source(self.me) && source_idle {
             return false;
         }
+        if self.clock == Clock::WallClock {
+            return graph.is_source(self.me) || !self.pending.is_empty();
+        }
         graph.upstreams(self.me).iter().all(|u| {
             let Some(t) = self.required(u.delayed) else {
                 return true;
@@ -112,6 +128,7 @@ impl TickScheduler {
                 .partition(|(src, input)| match src {
                     // Outside the graph: delivered at the first tick that runs.
                     None => true,
+                    Some(_) if self.clock == Clock::WallClock => true,
                     Some(u) => match limit.get(u) {
                         Some(Some(t)) => input.stamped.tick <= *t,
                         Some(None) => false,
@@ -183,7 +200,7 @@ mod tests {
     #[test]
     fn waits_for_marker_and_counted_messages_in_any_arrival_order() {
         let g = graph();
-        let mut s = TickScheduler::new(1);
+        let mut s = TickScheduler::new(1, Clock::Simulated);
         assert!(!s.ready(&g, false));
         // The marker overtakes the data: not ready until both messages are in.
         s.push(&g, "cmar/r/tick/src", done("src", 0, 2, "cmar/r/diag/a"));
@@ -202,7 +219,7 @@ mod tests {
     #[test]
     fn a_source_waits_for_the_previous_tick_of_its_feedback() {
         let g = graph();
-        let mut s = TickScheduler::new(0);
+        let mut s = TickScheduler::new(0, Clock::Simulated);
         assert!(s.ready(&g, false), "tick 0 needs no feedback");
         assert!(!s.ready(&g, true), "an idle source does not tick");
         s.take(&g);
@@ -214,7 +231,7 @@ mod tests {
     #[test]
     fn a_lost_tick_is_skipped_once_a_later_one_is_announced() {
         let g = graph();
-        let mut s = TickScheduler::new(1);
+        let mut s = TickScheduler::new(1, Clock::Simulated);
         s.push(&g, "cmar/r/tick/src", done("src", 0, 1, "cmar/r/diag/a"));
         assert!(!s.ready(&g, false), "tick 0's message is missing");
         s.push(&g, "cmar/r/tick/src", done("src", 1, 0, "cmar/r/diag/a"));

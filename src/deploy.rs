@@ -1,0 +1,201 @@
+//! `cmar router`, `cmar peer` and `cmar up`: deploying a graph over zenoh, one session per
+//! node, with clean shutdown on SIGINT/SIGTERM.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use cmar_node::{Graph, Params};
+use cmar_runtime::{load_zenoh_config, run_node, Clock, Observer, RunOptions};
+use zenoh::Wait;
+
+use crate::graphs::{self, DiagArgs, GraphKind};
+use crate::NetArgs;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClockArg {
+    /// The bridge's simulated clock: reproducible, every edge waited for.
+    Simulated,
+    /// Wall-clock ticks (hardware): feedback edges are not waited for.
+    Wall,
+}
+
+impl From<ClockArg> for Clock {
+    fn from(c: ClockArg) -> Self {
+        match c {
+            ClockArg::Simulated => Clock::Simulated,
+            ClockArg::Wall => Clock::WallClock,
+        }
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PeerArgs {
+    /// The node to run.
+    pub node: String,
+    /// The graph the node belongs to.
+    #[arg(long, value_enum, default_value = "diag")]
+    pub graph: GraphKind,
+    #[arg(long, value_enum, default_value = "simulated")]
+    pub clock: ClockArg,
+    #[command(flatten)]
+    pub net: NetArgs,
+    #[command(flatten)]
+    pub diag: DiagArgs,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct UpArgs {
+    #[arg(long, value_enum, default_value = "diag")]
+    pub graph: GraphKind,
+    #[arg(long, value_enum, default_value = "simulated")]
+    pub clock: ClockArg,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout: f64,
+    #[command(flatten)]
+    pub net: NetArgs,
+    #[command(flatten)]
+    pub diag: DiagArgs,
+}
+
+/// A flag set by SIGINT or SIGTERM.
+fn shutdown_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    ctrlc::set_handler(move || f.store(true, Ordering::SeqCst))
+        .context("installing the SIGINT/SIGTERM handler")?;
+    Ok(flag)
+}
+
+pub fn load_params(path: &Path) -> Result<Params> {
+    Ok(Params::load(path)?)
+}
+
+fn endpoint_override(key: &str, endpoint: &Option<String>) -> Vec<(String, String)> {
+    endpoint
+        .iter()
+        .map(|e| (key.to_string(), format!("[\"{e}\"]")))
+        .collect()
+}
+
+pub fn router_config(net: &NetArgs) -> Result<zenoh::Config> {
+    Ok(load_zenoh_config(
+        &net.zenoh_dir.join("router.json5"),
+        &endpoint_override("listen/endpoints", &net.endpoint),
+    )?)
+}
+
+pub fn peer_config(net: &NetArgs) -> Result<zenoh::Config> {
+    Ok(load_zenoh_config(
+        &net.zenoh_dir.join("robot-peer.json5"),
+        &endpoint_override("connect/endpoints", &net.endpoint),
+    )?)
+}
+
+pub fn edge_config(net: &NetArgs) -> Result<zenoh::Config> {
+    Ok(load_zenoh_config(
+        &net.zenoh_dir.join("edge-peer.json5"),
+        &endpoint_override("connect/endpoints", &net.endpoint),
+    )?)
+}
+
+pub fn open_router(net: &NetArgs) -> Result<zenoh::Session> {
+    zenoh::open(router_config(net)?)
+        .wait()
+        .map_err(|e| anyhow!("starting the router: {e}"))
+}
+
+pub fn router(net: &NetArgs) -> Result<()> {
+    let stop = shutdown_flag()?;
+    let session = open_router(net)?;
+    eprintln!("cmar router {} up", session.zid());
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    session
+        .close()
+        .wait()
+        .map_err(|e| anyhow!("closing the router: {e}"))?;
+    eprintln!("cmar router down");
+    Ok(())
+}
+
+pub fn peer(args: &PeerArgs) -> Result<()> {
+    let params = load_params(&args.net.params)?;
+    let stop = shutdown_flag()?;
+    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
+    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let node = nodes
+        .into_iter()
+        .find(|n| n.spec().name == args.node)
+        .ok_or_else(|| {
+            let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
+            anyhow!("no node `{}` in this graph (nodes: {})", args.node, names.join(", "))
+        })?;
+    let options = RunOptions {
+        clock: args.clock.into(),
+        ..RunOptions::default()
+    };
+    let handle = run_node(node, graph, keys, peer_config(&args.net)?, options, stop)?;
+    let report = handle.join()?;
+    eprintln!(
+        "cmar peer {}: {} ticks, {} payloads dropped, {} node errors",
+        report.node, report.ticks, report.dropped_payloads, report.node_errors
+    );
+    Ok(())
+}
+
+pub fn up(args: &UpArgs) -> Result<()> {
+    let params = load_params(&args.net.params)?;
+    let stop = shutdown_flag()?;
+    let _router = open_router(&args.net)?;
+    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
+    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let observer = Observer::open(edge_config(&args.net)?, keys.clone(), "console")?;
+    let (_sub, relayed) = observer.subscribe(&keys.diag("relay")?)?;
+    let options = RunOptions {
+        clock: args.clock.into(),
+        ..RunOptions::default()
+    };
+    // Start downstream nodes first so nothing the source publishes is missed.
+    let mut handles = Vec::new();
+    for node in nodes.into_iter().rev() {
+        handles.push(run_node(
+            node,
+            graph.clone(),
+            keys.clone(),
+            peer_config(&args.net)?,
+            options.clone(),
+            stop.clone(),
+        )?);
+    }
+    let started = Instant::now();
+    let deadline = started + Duration::from_secs_f64(args.timeout);
+    let mut count = 0u64;
+    while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
+        while relayed.try_recv().is_ok() {
+            count += 1;
+        }
+        if args.diag.count > 0 && count >= args.diag.count {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    stop.store(true, Ordering::SeqCst);
+    let mut dropped = 0;
+    for h in handles {
+        dropped += h.join()?.dropped_payloads;
+    }
+    println!(
+        "diag: {count} pulses relayed in {elapsed:.2} s ({:.0}/s), {dropped} payloads dropped",
+        count as f64 / elapsed.max(1e-9)
+    );
+    if args.diag.count > 0 && count < args.diag.count {
+        bail!("only {count} of {} pulses came through", args.diag.count);
+    }
+    Ok(())
+}

@@ -1,0 +1,50 @@
+//! The node graphs the binary knows, built from parameters: `diag` (pulse, relay, sink)
+//! and, with the robot plugins, `robot`. Every process of a deployment builds the same
+//! graph, so each knows who feeds whom.
+
+use anyhow::Result;
+use cmar_msgs::Keys;
+use cmar_node::diag::{Pace, Pulse, Relay, Sink};
+use cmar_node::{Node, Params};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GraphKind {
+    /// Diagnostic pipeline: pulse -> relay -> sink -> (echo) pulse.
+    Diag,
+}
+
+/// Options of the diagnostic graph.
+#[derive(clap::Args, Clone, Debug)]
+pub struct DiagArgs {
+    /// Pulses per second (0: as fast as the loop closes, simulated time).
+    #[arg(long, default_value_t = 0.0)]
+    pub rate: f64,
+    /// Pulse payload size in bytes.
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    /// Stop after this many pulses (0: run until stopped).
+    #[arg(long, default_value_t = 0)]
+    pub count: u64,
+}
+
+pub fn diag_nodes(keys: &Keys, args: &DiagArgs) -> Vec<Box<dyn Node>> {
+    let pace = if args.rate > 0.0 {
+        Pace::Every(std::time::Duration::from_secs_f64(1.0 / args.rate))
+    } else {
+        Pace::Lockstep
+    };
+    let limit = (args.count > 0).then_some(args.count);
+    vec![
+        Box::new(Pulse::new(keys.clone(), args.size, pace, limit, true)),
+        Box::new(Relay::new(keys.clone())),
+        Box::new(Sink::new(keys.clone())),
+    ]
+}
+
+pub fn build(kind: GraphKind, params: &Params, diag: &DiagArgs) -> Result<(Keys, Vec<Box<dyn Node>>)> {
+    let keys = Keys::new(&params.robot.id)?;
+    let nodes = match kind {
+        GraphKind::Diag => diag_nodes(&keys, diag),
+    };
+    Ok((keys, nodes))
+}
