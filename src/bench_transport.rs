@@ -53,18 +53,28 @@ fn config(json: &[(&str, &str)]) -> Result<zenoh::Config> {
 }
 
 /// Configs of (publisher side, subscriber side, router if any) on `port`.
-fn configs(topo: Topology, port: u16) -> Result<(zenoh::Config, zenoh::Config, Option<zenoh::Config>)> {
+fn configs(
+    topo: Topology,
+    port: u16,
+) -> Result<(zenoh::Config, zenoh::Config, Option<zenoh::Config>)> {
     let ep = format!("[\"tcp/127.0.0.1:{port}\"]");
     Ok(match topo {
         Topology::PeerToPeer => (
             config(&[("mode", "\"peer\""), ("listen/endpoints", &ep)])?,
-            config(&[("mode", "\"peer\""), ("connect/endpoints", &ep), ("listen/endpoints", "[]")])?,
+            config(&[
+                ("mode", "\"peer\""),
+                ("connect/endpoints", &ep),
+                ("listen/endpoints", "[]"),
+            ])?,
             None,
         ),
         Topology::Router => (
             config(&[("mode", "\"client\""), ("connect/endpoints", &ep)])?,
             config(&[("mode", "\"client\""), ("connect/endpoints", &ep)])?,
-            Some(config(&[("mode", "\"router\""), ("listen/endpoints", &ep)])?),
+            Some(config(&[
+                ("mode", "\"router\""),
+                ("listen/endpoints", &ep),
+            ])?),
         ),
     })
 }
@@ -164,7 +174,10 @@ fn run_raw(topo: Topology, port: u16, size: usize, count: u64, period: Duration)
     }
     wait_for(&samples, count);
     let samples = samples.lock().map_err(|_| anyhow!("poisoned"))?.clone();
-    Ok(Run { sent: count, samples })
+    Ok(Run {
+        sent: count,
+        samples,
+    })
 }
 
 fn wait_for(samples: &Arc<Mutex<Samples>>, count: u64) {
@@ -201,21 +214,34 @@ fn run_cmar(
         keys: keys.clone(),
         samples: samples.clone(),
     };
-    let graph = Arc::new(Graph::new(vec![pulse.spec(), probe.spec()], &keys.sim_all())?);
+    let graph = Arc::new(Graph::new(
+        vec![pulse.spec(), probe.spec()],
+        &keys.sim_all(),
+    )?);
     let stop = Arc::new(AtomicBool::new(false));
     let options = RunOptions {
         clock,
         ..RunOptions::default()
     };
     // The probe first: the pulse waits for every node's liveliness before tick 0.
-    let probe_h = run_node(Box::new(probe), graph.clone(), keys.clone(), sub_cfg, options.clone(), stop.clone())?;
+    let probe_h = run_node(
+        Box::new(probe),
+        graph.clone(),
+        keys.clone(),
+        sub_cfg,
+        options.clone(),
+        stop.clone(),
+    )?;
     let pulse_h = run_node(Box::new(pulse), graph, keys, pub_cfg, options, stop.clone())?;
     wait_for(&samples, count);
     stop.store(true, Ordering::SeqCst);
     pulse_h.join()?;
     probe_h.join()?;
     let samples = samples.lock().map_err(|_| anyhow!("poisoned"))?.clone();
-    Ok(Run { sent: count, samples })
+    Ok(Run {
+        sent: count,
+        samples,
+    })
 }
 
 struct Row {
@@ -250,7 +276,11 @@ pub fn run(args: &TransportArgs) -> Result<()> {
     let mut p50 = std::collections::BTreeMap::new();
     for (size, count, period) in [
         (64usize, args.messages, Duration::from_millis(2)),
-        (1 << 20, (args.messages / 8).max(20), Duration::from_millis(33)),
+        (
+            1 << 20,
+            (args.messages / 8).max(20),
+            Duration::from_millis(33),
+        ),
     ] {
         for topo in [Topology::PeerToPeer, Topology::Router] {
             for path in [Path::Raw, Path::CmarWall, Path::CmarSim] {
@@ -280,7 +310,10 @@ pub fn run(args: &TransportArgs) -> Result<()> {
         }
     }
     println!("one-way latency, paced streams (64 B at 500 Hz, 1 MiB at 30 Hz)");
-    println!("{:<37} {:>10} {:>10} {:>10} {:>9} {:>6}", "payload path", "p50 µs", "p99 µs", "msg/s", "MB/s", "lost");
+    println!(
+        "{:<37} {:>10} {:>10} {:>10} {:>9} {:>6}",
+        "payload path", "p50 µs", "p99 µs", "msg/s", "MB/s", "lost"
+    );
     for r in &rows {
         println!(
             "{:<37} {:>10.0} {:>10.0} {:>10.0} {:>9.1} {:>6}",

@@ -127,13 +127,20 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
     let params = load_params(&args.net.params)?;
     let stop = shutdown_flag()?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
-    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let graph = Arc::new(Graph::new(
+        nodes.iter().map(|n| n.spec()).collect(),
+        &keys.sim_all(),
+    )?);
     let node = nodes
         .into_iter()
         .find(|n| n.spec().name == args.node)
         .ok_or_else(|| {
             let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
-            anyhow!("no node `{}` in this graph (nodes: {})", args.node, names.join(", "))
+            anyhow!(
+                "no node `{}` in this graph (nodes: {})",
+                args.node,
+                names.join(", ")
+            )
         })?;
     let options = RunOptions {
         clock: args.clock.into(),
@@ -153,7 +160,10 @@ pub fn up(args: &UpArgs) -> Result<()> {
     let stop = shutdown_flag()?;
     let _router = open_router(&args.net)?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
-    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let graph = Arc::new(Graph::new(
+        nodes.iter().map(|n| n.spec()).collect(),
+        &keys.sim_all(),
+    )?);
     let observer = Observer::open(edge_config(&args.net)?, keys.clone(), "console")?;
     let (_sub, relayed) = observer.subscribe(&keys.diag("relay")?)?;
     let options = RunOptions {

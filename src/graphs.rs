@@ -41,7 +41,11 @@ pub fn diag_nodes(keys: &Keys, args: &DiagArgs) -> Vec<Box<dyn Node>> {
     ]
 }
 
-pub fn build(kind: GraphKind, params: &Params, diag: &DiagArgs) -> Result<(Keys, Vec<Box<dyn Node>>)> {
+pub fn build(
+    kind: GraphKind,
+    params: &Params,
+    diag: &DiagArgs,
+) -> Result<(Keys, Vec<Box<dyn Node>>)> {
     let keys = Keys::new(&params.robot.id)?;
     let nodes = match kind {
         GraphKind::Diag => diag_nodes(&keys, diag),

@@ -58,7 +58,18 @@ fn router_and_peers_as_processes_survive_a_router_restart() {
     let ep = endpoint(port);
     let mut router = spawn(&["router", "--endpoint", &ep]);
     let peer_args = |node: &'static str| {
-        vec!["peer", node, "--graph", "diag", "--clock", "wall", "--rate", "50", "--endpoint", ep.as_str()]
+        vec![
+            "peer",
+            node,
+            "--graph",
+            "diag",
+            "--clock",
+            "wall",
+            "--rate",
+            "50",
+            "--endpoint",
+            ep.as_str(),
+        ]
     };
     let mut relay = spawn(&peer_args("relay"));
     let mut pulse = spawn(&peer_args("pulse"));
@@ -90,9 +101,18 @@ fn router_and_peers_as_processes_survive_a_router_restart() {
         }),
         "traffic did not resume after the router restart ({after})"
     );
-    assert!(terminate(&mut pulse), "pulse did not exit cleanly on SIGTERM");
-    assert!(terminate(&mut relay), "relay did not exit cleanly on SIGTERM");
-    assert!(terminate(&mut router), "router did not exit cleanly on SIGTERM");
+    assert!(
+        terminate(&mut pulse),
+        "pulse did not exit cleanly on SIGTERM"
+    );
+    assert!(
+        terminate(&mut relay),
+        "relay did not exit cleanly on SIGTERM"
+    );
+    assert!(
+        terminate(&mut router),
+        "router did not exit cleanly on SIGTERM"
+    );
 }
 
 #[test]
@@ -108,7 +128,10 @@ fn a_malformed_config_is_refused_with_the_field_named() {
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("cmar.alpha") && err.contains("cmar.toml"), "{err}");
+    assert!(
+        err.contains("cmar.alpha") && err.contains("cmar.toml"),
+        "{err}"
+    );
 
     std::fs::write(&bad, "[map]\nresolutoin = 0.05\n").unwrap();
     let out = cmar().args(["up", "--params"]).arg(&bad).output().unwrap();
@@ -118,9 +141,20 @@ fn a_malformed_config_is_refused_with_the_field_named() {
 
     let zdir = dir.join("zenoh");
     std::fs::create_dir_all(&zdir).unwrap();
-    std::fs::write(zdir.join("router.json5"), "{ mode: \"router\", listen: { endpoints: 7 } }").unwrap();
-    let out = cmar().args(["router", "--zenoh-dir"]).arg(&zdir).output().unwrap();
+    std::fs::write(
+        zdir.join("router.json5"),
+        "{ mode: \"router\", listen: { endpoints: 7 } }",
+    )
+    .unwrap();
+    let out = cmar()
+        .args(["router", "--zenoh-dir"])
+        .arg(&zdir)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("router.json5") && err.contains("endpoints"), "{err}");
+    assert!(
+        err.contains("router.json5") && err.contains("endpoints"),
+        "{err}"
+    );
 }

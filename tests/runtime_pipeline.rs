@@ -18,7 +18,13 @@ const PULSES: u64 = 40;
 
 fn nodes(keys: &Keys) -> Vec<Box<dyn Node>> {
     vec![
-        Box::new(Pulse::new(keys.clone(), 48, Pace::Lockstep, Some(PULSES), true)),
+        Box::new(Pulse::new(
+            keys.clone(),
+            48,
+            Pace::Lockstep,
+            Some(PULSES),
+            true,
+        )),
         Box::new(Relay::new(keys.clone())),
         Box::new(Sink::new(keys.clone())),
     ]
@@ -62,13 +68,22 @@ fn lockstep_and_zenoh_give_the_same_message_sequence() {
     let (_s1, relayed) = observer.subscribe(&keys.diag("relay").unwrap()).unwrap();
     let (_s2, echoed) = observer.subscribe(&keys.diag("echo").unwrap()).unwrap();
     let ns = nodes(&keys);
-    let graph = Arc::new(Graph::new(ns.iter().map(|n| n.spec()).collect(), &keys.sim_all()).unwrap());
+    let graph =
+        Arc::new(Graph::new(ns.iter().map(|n| n.spec()).collect(), &keys.sim_all()).unwrap());
     let stop = Arc::new(AtomicBool::new(false));
     let handles: Vec<_> = ns
         .into_iter()
         .rev()
         .map(|n| {
-            run_node(n, graph.clone(), keys.clone(), node_config(port), RunOptions::default(), stop.clone()).unwrap()
+            run_node(
+                n,
+                graph.clone(),
+                keys.clone(),
+                node_config(port),
+                RunOptions::default(),
+                stop.clone(),
+            )
+            .unwrap()
         })
         .collect();
     let mut got = Trace::new();
@@ -107,11 +122,18 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
     let observer = Observer::open(edge_config(port), keys.clone(), "fuzzer").unwrap();
     let (_sub, relayed) = observer.subscribe(&keys.diag("relay").unwrap()).unwrap();
     let ns: Vec<Box<dyn Node>> = vec![
-        Box::new(Pulse::new(keys.clone(), 48, Pace::Every(Duration::from_secs(3600)), None, true)),
+        Box::new(Pulse::new(
+            keys.clone(),
+            48,
+            Pace::Every(Duration::from_secs(3600)),
+            None,
+            true,
+        )),
         Box::new(Relay::new(keys.clone())),
         Box::new(Sink::new(keys.clone())),
     ];
-    let graph = Arc::new(Graph::new(ns.iter().map(|n| n.spec()).collect(), &keys.sim_all()).unwrap());
+    let graph =
+        Arc::new(Graph::new(ns.iter().map(|n| n.spec()).collect(), &keys.sim_all()).unwrap());
     let stop = Arc::new(AtomicBool::new(false));
     let options = RunOptions {
         clock: Clock::WallClock,
@@ -120,10 +142,24 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
     let handles: Vec<_> = ns
         .into_iter()
         .rev()
-        .map(|n| run_node(n, graph.clone(), keys.clone(), node_config(port), options.clone(), stop.clone()).unwrap())
+        .map(|n| {
+            run_node(
+                n,
+                graph.clone(),
+                keys.clone(),
+                node_config(port),
+                options.clone(),
+                stop.clone(),
+            )
+            .unwrap()
+        })
         .collect();
     assert!(eventually(Duration::from_secs(10), || {
-        observer.alive_nodes(Duration::from_millis(500)).unwrap().len() == 3
+        observer
+            .alive_nodes(Duration::from_millis(500))
+            .unwrap()
+            .len()
+            == 3
     }));
     let wrong = Stamped {
         tick: 0,
@@ -135,25 +171,43 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
     // Every key some node subscribes to: pulse <- echo, relay <- pulse, sink <- relay.
     for name in ["echo", "pulse", "relay"] {
         let key = keys.diag(name).unwrap();
-        observer.put_raw(&key, "application/bincode;cmar.Blob/1", vec![0xde, 0xad]).unwrap();
-        observer.put_raw(&key, "text/plain", b"hello".to_vec()).unwrap();
-        observer.put_raw(&key, &wrong_enc.to_string(), wrong_bytes.clone()).unwrap();
+        observer
+            .put_raw(&key, "application/bincode;cmar.Blob/1", vec![0xde, 0xad])
+            .unwrap();
+        observer
+            .put_raw(&key, "text/plain", b"hello".to_vec())
+            .unwrap();
+        observer
+            .put_raw(&key, &wrong_enc.to_string(), wrong_bytes.clone())
+            .unwrap();
     }
     // A good pulse, in JSON as a non-Rust peer would send it, still goes through.
     let good = Msg::Blob(Blob {
         bytes: cmar_node::diag::pulse_payload(7, 16),
     });
-    observer.put_json(&keys.diag("pulse").unwrap(), good).unwrap();
+    observer
+        .put_json(&keys.diag("pulse").unwrap(), good)
+        .unwrap();
     let mut counters = Vec::new();
-    assert!(eventually(Duration::from_secs(10), || {
-        while let Ok(i) = relayed.try_recv() {
-            if let Msg::Blob(b) = i.msg() {
-                counters.push(read_pulse(&b.bytes).unwrap().0);
+    assert!(
+        eventually(Duration::from_secs(10), || {
+            while let Ok(i) = relayed.try_recv() {
+                if let Msg::Blob(b) = i.msg() {
+                    counters.push(read_pulse(&b.bytes).unwrap().0);
+                }
             }
-        }
-        counters.contains(&22)
-    }), "the relay stopped relaying: {counters:?}");
-    assert_eq!(observer.alive_nodes(Duration::from_millis(500)).unwrap().len(), 3, "a node died");
+            counters.contains(&22)
+        }),
+        "the relay stopped relaying: {counters:?}"
+    );
+    assert_eq!(
+        observer
+            .alive_nodes(Duration::from_millis(500))
+            .unwrap()
+            .len(),
+        3,
+        "a node died"
+    );
     let mut dropped = 0;
     for h in handles {
         let r = h.stop().unwrap();

@@ -22,7 +22,9 @@ impl CameraModel {
     pub fn new(intrinsics: &Intrinsics, pose: &Pose3) -> Result<Self, String> {
         let Intrinsics { fx, fy, cx, cy, .. } = *intrinsics;
         if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
-            return Err(format!("focal lengths must be positive, got fx={fx} fy={fy}"));
+            return Err(format!(
+                "focal lengths must be positive, got fx={fx} fy={fy}"
+            ));
         }
         if !(cx.is_finite() && cy.is_finite()) {
             return Err(format!("principal point must be finite, got ({cx}, {cy})"));
@@ -67,7 +69,11 @@ impl CameraModel {
     pub fn point(&self, u: u32, v: u32, depth: f64) -> [f64; 3] {
         let r = self.ray(u, v);
         let t = self.translation;
-        [t[0] + depth * r[0], t[1] + depth * r[1], t[2] + depth * r[2]]
+        [
+            t[0] + depth * r[0],
+            t[1] + depth * r[1],
+            t[2] + depth * r[2],
+        ]
     }
 
     /// A planar pose under the camera: its position, and the yaw of its forward axis
@@ -135,7 +141,7 @@ pub fn optical_pose(translation: [f64; 3], yaw: f64, tilt: f64) -> Pose3 {
 fn quaternion_of(cols: [[f64; 3]; 3]) -> [f64; 4] {
     let m = |r: usize, c: usize| cols[c][r];
     let trace = m(0, 0) + m(1, 1) + m(2, 2);
-    let q = if trace > 0.0 {
+    if trace > 0.0 {
         let s = 2.0 * (trace + 1.0).sqrt();
         [
             (m(2, 1) - m(1, 2)) / s,
@@ -167,8 +173,7 @@ fn quaternion_of(cols: [[f64; 3]; 3]) -> [f64; 4] {
             0.25 * s,
             (m(1, 0) - m(0, 1)) / s,
         ]
-    };
-    q
+    }
 }
 
 #[cfg(test)]

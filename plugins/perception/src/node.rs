@@ -110,7 +110,9 @@ impl Node for PerceptionNode {
                     }
                 }
                 Pending::View(view) => {
-                    let obs = self.core.observe_view(&view, self.robot.unwrap_or_default());
+                    let obs = self
+                        .core
+                        .observe_view(&view, self.robot.unwrap_or_default());
                     ctx.publish(self.objects_key.clone(), Msg::ObjectObservations(obs));
                 }
             }

@@ -38,7 +38,9 @@ enum Phase {
     /// The request arrived; the look-around goes out at this tick's end.
     Start,
     /// The initial 360° turn (MoMa-LLM protocol) is running.
-    LookAround { goal: u64 },
+    LookAround {
+        goal: u64,
+    },
     /// Ready for the next decision.
     Ready,
     /// A decision's goals are running: `current`, then `rest` in order.
@@ -132,7 +134,10 @@ impl PlannerNode {
     fn send_goal(&mut self, kind: GoalKind, ctx: &mut Ctx<'_>) -> u64 {
         let id = self.next_goal;
         self.next_goal += 1;
-        ctx.publish(self.keys.goal(), Msg::ActuationGoal(ActuationGoal { id, kind }));
+        ctx.publish(
+            self.keys.goal(),
+            Msg::ActuationGoal(ActuationGoal { id, kind }),
+        );
         id
     }
 
@@ -169,9 +174,15 @@ impl PlannerNode {
                     rest,
                 } if *current == status.goal_id => {
                     if outcome == Outcome::Succeeded {
-                        if let Some(next) = rest.pop_front() {
-                            *current = self.next_goal;
-                            self.send_goal(next, ctx);
+                        if let Some(kind) = rest.pop_front() {
+                            // Inlined `send_goal`: `task` still borrows `self.task`.
+                            let id = self.next_goal;
+                            self.next_goal += 1;
+                            *current = id;
+                            ctx.publish(
+                                self.keys.goal(),
+                                Msg::ActuationGoal(ActuationGoal { id, kind }),
+                            );
                             continue;
                         }
                     }

@@ -50,7 +50,9 @@ impl PathOracle for TableOracle {
                 .iter()
                 .find(|(q, _)| (q[0] - p[0]).abs() < 1e-9 && (q[1] - p[1]).abs() < 1e-9)
                 .map(|(_, l)| *l)
-                .unwrap_or_else(|| Some(((p[0] - from[0]).powi(2) + (p[1] - from[1]).powi(2)).sqrt())),
+                .unwrap_or_else(|| {
+                    Some(((p[0] - from[0]).powi(2) + (p[1] - from[1]).powi(2)).sqrt())
+                }),
             PathGoal::Object(i) => self.objects.get(i).copied().flatten(),
         })
     }

@@ -70,10 +70,17 @@ impl CameraFrame {
     pub fn check_shape(&self) -> Result<(), String> {
         let n = self.intrinsics.pixels();
         if self.rgb.len() != 3 * n {
-            return Err(format!("rgb has {} bytes, expected {}", self.rgb.len(), 3 * n));
+            return Err(format!(
+                "rgb has {} bytes, expected {}",
+                self.rgb.len(),
+                3 * n
+            ));
         }
         if self.depth.len() != n {
-            return Err(format!("depth has {} pixels, expected {n}", self.depth.len()));
+            return Err(format!(
+                "depth has {} pixels, expected {n}",
+                self.depth.len()
+            ));
         }
         if self.segmentation.len() != n {
             return Err(format!(
@@ -319,7 +326,9 @@ pub struct TaskRequest {
 pub enum TaskState {
     Running,
     /// The planner called done() having seen `instance`.
-    Done { instance: Option<u32> },
+    Done {
+        instance: Option<u32>,
+    },
     /// The planner gave up or hit a limit.
     Failed(String),
 }

@@ -159,7 +159,10 @@ impl Graph {
 
     /// Whether `node` subscribes to `key`.
     pub fn subscribes(&self, node: usize, key: &str) -> bool {
-        self.specs[node].subscribes.iter().any(|s| intersects(s, key))
+        self.specs[node]
+            .subscribes
+            .iter()
+            .any(|s| intersects(s, key))
     }
 
     /// The tick a query from `client` at `tick` may require of the server of `key`.

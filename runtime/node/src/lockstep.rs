@@ -47,10 +47,12 @@ impl QueryPort for LockPort<'_> {
             .graph
             .server_of(key)
             .ok_or_else(|| QueryError::NoServer(key.to_string()))?;
-        let node = self.nodes[server].as_mut().ok_or_else(|| QueryError::Failed {
-            key: key.to_string(),
-            reason: "a node cannot query itself".into(),
-        })?;
+        let node = self.nodes[server]
+            .as_mut()
+            .ok_or_else(|| QueryError::Failed {
+                key: key.to_string(),
+                reason: "a node cannot query itself".into(),
+            })?;
         let done = self.processed[server];
         // The rank order guarantees this; a violation is a scheduling bug, not bad input.
         debug_assert!(
@@ -179,7 +181,11 @@ impl Lockstep {
             let mut node = self.nodes[i].take().expect("node present between turns");
             let mut inbox = std::mem::take(&mut self.inboxes[i]);
             inbox.sort_by(|a, b| {
-                (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(b.stamped.tick, &b.key, b.stamped.seq))
+                (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(
+                    b.stamped.tick,
+                    &b.key,
+                    b.stamped.seq,
+                ))
             });
             let name = self.graph.spec(i).name.clone();
             let outputs = {

@@ -13,7 +13,7 @@ pub struct ParamsError {
 }
 
 /// Every tunable of the runtime, grouped as in `config/cmar.toml`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     pub robot: RobotParams,
@@ -109,20 +109,6 @@ pub struct CmarParams {
     pub gamma: f64,
     /// A door-room with more containers than this is an open layout and is subdivided.
     pub open_layout_containers: usize,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            robot: RobotParams::default(),
-            sim: SimParams::default(),
-            camera: CameraParams::default(),
-            fetch: FetchParams::default(),
-            map: MapParams::default(),
-            planner: PlannerParams::default(),
-            cmar: CmarParams::default(),
-        }
-    }
 }
 
 impl Default for RobotParams {

@@ -312,11 +312,7 @@ impl Shell {
                 continue;
             }
             // Run every tick that is ready before blocking again.
-            while !self.halted
-                && self
-                    .scheduler
-                    .ready(&self.graph, self.node.is_idle())
-            {
+            while !self.halted && self.scheduler.ready(&self.graph, self.node.is_idle()) {
                 self.run_tick()?;
                 ticks += 1;
             }
@@ -353,13 +349,15 @@ impl Shell {
                 payload,
             } => {
                 let bytes = payload.to_bytes();
-                let Some(stamped) =
-                    self.rejects
-                        .decode(&self.name, &self.keys, &key, &encoding, &bytes)
+                let Some(stamped) = self
+                    .rejects
+                    .decode(&self.name, &self.keys, &key, &encoding, &bytes)
                 else {
                     return;
                 };
-                if !matches!(stamped.msg, Msg::TickDone(_)) && !self.scheduler.wants(&self.graph, &key) {
+                if !matches!(stamped.msg, Msg::TickDone(_))
+                    && !self.scheduler.wants(&self.graph, &key)
+                {
                     return;
                 }
                 self.scheduler.push(&self.graph, &key, stamped);
@@ -393,11 +391,14 @@ impl Shell {
                         (Some(s.msg), required)
                     }
                     Err(e) => {
-                        self.rejects
-                            .decode(&self.name, &self.keys, &key, &encoding.to_string(), &bytes);
-                        let _ = query
-                            .reply_err(format!("bad request on {key}: {e}"))
-                            .wait();
+                        self.rejects.decode(
+                            &self.name,
+                            &self.keys,
+                            &key,
+                            &encoding.to_string(),
+                            &bytes,
+                        );
+                        let _ = query.reply_err(format!("bad request on {key}: {e}")).wait();
                         return;
                     }
                 }

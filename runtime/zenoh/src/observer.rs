@@ -82,7 +82,10 @@ impl Observer {
     }
 
     /// Subscribes to `keyexpr`; decodable samples arrive on the returned channel.
-    pub fn subscribe(&self, keyexpr: &str) -> Result<(zenoh::pubsub::Subscriber<()>, Receiver<Input>)> {
+    pub fn subscribe(
+        &self,
+        keyexpr: &str,
+    ) -> Result<(zenoh::pubsub::Subscriber<()>, Receiver<Input>)> {
         let (tx, rx) = channel();
         let sub = self
             .session

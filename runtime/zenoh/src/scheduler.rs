@@ -97,9 +97,10 @@ impl TickScheduler {
             let Some(t) = self.required(u.delayed) else {
                 return true;
             };
-            let complete = self.announced.get(&(u.node, t)).is_some_and(|&n| {
-                self.received.get(&(u.node, t)).copied().unwrap_or(0) >= n
-            });
+            let complete = self
+                .announced
+                .get(&(u.node, t))
+                .is_some_and(|&n| self.received.get(&(u.node, t)).copied().unwrap_or(0) >= n);
             // A later marker means tick t is as complete as it will ever be: some of its
             // messages were lost (a router restart, say). Go on rather than hang.
             complete || self.latest.get(&u.node).is_some_and(|&l| l > t)
@@ -122,21 +123,20 @@ impl TickScheduler {
             .iter()
             .map(|u| (u.node, self.required(u.delayed)))
             .collect();
-        let (mut now, later): (Vec<_>, Vec<_>) =
-            std::mem::take(&mut self.pending)
-                .into_iter()
-                .partition(|(src, input)| match src {
-                    // Outside the graph: delivered at the first tick that runs.
+        let (mut now, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|(src, input)| match src {
+                // Outside the graph: delivered at the first tick that runs.
+                None => true,
+                Some(_) if self.clock == Clock::WallClock => true,
+                Some(u) => match limit.get(u) {
+                    Some(Some(t)) => input.stamped.tick <= *t,
+                    Some(None) => false,
+                    // A graph node that is not an upstream by spec (it publishes on a
+                    // key it did not declare): deliver rather than hold forever.
                     None => true,
-                    Some(_) if self.clock == Clock::WallClock => true,
-                    Some(u) => match limit.get(u) {
-                        Some(Some(t)) => input.stamped.tick <= *t,
-                        Some(None) => false,
-                        // A graph node that is not an upstream by spec (it publishes on a
-                        // key it did not declare): deliver rather than hold forever.
-                        None => true,
-                    },
-                });
+                },
+            });
         self.pending = later;
         now.sort_by(|(_, a), (_, b)| {
             (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(b.stamped.tick, &b.key, b.stamped.seq))
@@ -151,7 +151,11 @@ impl TickScheduler {
 
     /// Whether `key` is one this node listens to (used to filter wildcard deliveries).
     pub fn wants(&self, graph: &Graph, key: &str) -> bool {
-        graph.spec(self.me).subscribes.iter().any(|s| intersects(s, key))
+        graph
+            .spec(self.me)
+            .subscribes
+            .iter()
+            .any(|s| intersects(s, key))
     }
 }
 
@@ -181,7 +185,9 @@ mod tests {
             tick,
             seq,
             source: source.into(),
-            msg: Msg::Blob(Blob { bytes: vec![seq as u8] }),
+            msg: Msg::Blob(Blob {
+                bytes: vec![seq as u8],
+            }),
         }
     }
 

@@ -35,7 +35,11 @@ impl RejectLog {
             Err(e) => {
                 let n = self.per_key.entry(key.to_string()).or_insert(0);
                 if *n == 0 {
-                    warn!(node, key, "dropping payload: {e} (further drops on this key are counted silently)");
+                    warn!(
+                        node,
+                        key,
+                        "dropping payload: {e} (further drops on this key are counted silently)"
+                    );
                 }
                 *n += 1;
                 None

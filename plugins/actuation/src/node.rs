@@ -1,0 +1,475 @@
+//! `ActuationNode`: executes one goal at a time (navigate, reach, open, turn, stop) by
+//! path queries, the pure controller and articulation requests. It reports every goal
+//! state change and publishes a velocity every tick; it never decides what to do next.
+
+use std::collections::BTreeMap;
+
+use cmar_msgs::{
+    Aabb3, ActuationGoal, ActuationStatus, Articulate, ArticulateAction, CmdVel, GoalKind,
+    GoalState, Keys, Msg, ObjectObservations, PathGoal, PathRequest, Pose2,
+};
+use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
+use tracing::{debug, warn};
+
+use crate::controller::{control, limit, ControlState, Gains, Limits, Mode};
+
+/// Execution tunables. They are not in `config/cmar.toml` yet; the defaults suit the
+/// Fetch at 10 Hz.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tuning {
+    pub gains: Gains,
+    /// Replan the path this often while driving (seconds): the map grows as we go.
+    pub replan_period: f64,
+    /// Replan early after this long without progress (seconds) ...
+    pub stall_replan: f64,
+    /// ... and give up after this long (seconds).
+    pub stall_fail: f64,
+    /// Remaining path must shrink by this much to count as progress (metres).
+    pub progress: f64,
+    /// Smallest accepted arrival tolerance (metres).
+    pub min_tolerance: f64,
+    /// Arrival tolerance at the end of a Reach path (metres).
+    pub reach_tolerance: f64,
+    /// A Reach stops this far inside the reach distance, so tolerance and braking still
+    /// leave the object within reach (metres).
+    pub reach_margin: f64,
+    /// Tolerance of Turn goals and of facing the object after a Reach (radians).
+    pub angle_tolerance: f64,
+    /// How long an Open waits for the object to be observed open (seconds).
+    pub open_timeout: f64,
+}
+
+impl Default for Tuning {
+    fn default() -> Self {
+        Self {
+            gains: Gains::default(),
+            replan_period: 2.0,
+            stall_replan: 4.0,
+            stall_fail: 12.0,
+            progress: 0.1,
+            min_tolerance: 0.05,
+            reach_tolerance: 0.1,
+            reach_margin: 0.2,
+            angle_tolerance: 0.05,
+            open_timeout: 3.0,
+        }
+    }
+}
+
+/// A Navigate or the driving part of a Reach.
+#[derive(Debug, Clone)]
+struct Drive {
+    goal: PathGoal,
+    tolerance: f64,
+    /// The object of a Reach: its box trims the path and is faced at the end.
+    reach: Option<u32>,
+    planned: u64,
+    best: f64,
+    progress: u64,
+}
+
+#[derive(Debug, Clone)]
+enum Job {
+    Drive(Drive),
+    /// The end of a Reach: turning to the object's box centre.
+    Face,
+    Turn,
+    Stop,
+    Open {
+        instance: u32,
+        sent: u64,
+        confirmed: bool,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct Active {
+    id: u64,
+    start_odometer: f64,
+    job: Job,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Known {
+    bbox: Aabb3,
+    open: bool,
+}
+
+pub struct ActuationNode {
+    keys: Keys,
+    dt: f64,
+    reach: f64,
+    tuning: Tuning,
+    control: ControlState,
+    pose: Option<Pose2>,
+    /// Distance integrated from odometry since the node started.
+    odometer: f64,
+    objects: BTreeMap<u32, Known>,
+    incoming: Option<ActuationGoal>,
+    active: Option<Active>,
+}
+
+/// Distance in the floor plane from `p` to the footprint of `b`.
+fn box_distance(b: &Aabb3, p: [f64; 2]) -> f64 {
+    let dx = (b.min[0] - p[0]).max(p[0] - b.max[0]).max(0.0);
+    let dy = (b.min[1] - p[1]).max(p[1] - b.max[1]).max(0.0);
+    dx.hypot(dy)
+}
+
+fn path_length(from: [f64; 2], path: &[[f64; 2]]) -> f64 {
+    std::iter::once(from)
+        .chain(path.iter().copied())
+        .collect::<Vec<_>>()
+        .windows(2)
+        .map(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]))
+        .sum()
+}
+
+impl ActuationNode {
+    pub const NAME: &'static str = "actuation";
+
+    pub fn new(keys: Keys, params: &Params) -> Self {
+        Self::with_tuning(keys, params, Tuning::default())
+    }
+
+    pub fn with_tuning(keys: Keys, params: &Params, tuning: Tuning) -> Self {
+        Self {
+            keys,
+            dt: params.sim.dt,
+            reach: params.fetch.reach,
+            tuning,
+            control: ControlState::new(Limits::from_fetch(&params.fetch), tuning.gains),
+            pose: None,
+            odometer: 0.0,
+            objects: BTreeMap::new(),
+            incoming: None,
+            active: None,
+        }
+    }
+
+    fn ticks(&self, seconds: f64) -> u64 {
+        (seconds / self.dt).round().max(1.0) as u64
+    }
+
+    fn known_box(&self, instance: u32) -> Option<Aabb3> {
+        self.objects
+            .get(&instance)
+            .map(|k| k.bbox)
+            .filter(|b| !b.is_empty())
+    }
+
+    fn observe(&mut self, obs: &ObjectObservations) {
+        for o in &obs.objects {
+            self.objects.insert(
+                o.instance,
+                Known {
+                    bbox: o.bbox,
+                    open: o.open,
+                },
+            );
+        }
+        if let Some(Active {
+            job:
+                Job::Open {
+                    instance,
+                    confirmed,
+                    ..
+                },
+            ..
+        }) = &mut self.active
+        {
+            let shown_open = obs.container_view == Some((*instance, true))
+                || obs
+                    .objects
+                    .iter()
+                    .any(|o| o.instance == *instance && o.open);
+            *confirmed |= shown_open;
+        }
+    }
+
+    fn status(&self, id: u64, start_odometer: f64, state: GoalState) -> Msg {
+        Msg::ActuationStatus(ActuationStatus {
+            goal_id: id,
+            state,
+            driven: self.odometer - start_odometer,
+        })
+    }
+
+    /// Asks mapping for a path and hands it to the controller. `Err` carries the reason
+    /// to fail the goal with; a transport error keeps the current path when there is one.
+    fn plan(&mut self, drive: &mut Drive, tick: u64, ctx: &mut Ctx<'_>) -> Result<(), String> {
+        let pose = self.pose.ok_or("no odometry yet")?;
+        let here = pose.xy();
+        drive.planned = tick;
+        let request = Msg::PathRequest(PathRequest {
+            from: here,
+            goal: drive.goal.clone(),
+        });
+        let reply = match ctx.query(&self.keys.path(), Some(request)) {
+            Ok(Msg::PathReply(reply)) => reply,
+            Ok(other) => return Err(format!("path server answered with {}", other.schema())),
+            Err(e) if matches!(self.control.mode, Mode::Follow { .. }) => {
+                warn!("replanning failed, keeping the current path: {e}");
+                return Ok(());
+            }
+            Err(e) => return Err(format!("path query failed: {e}")),
+        };
+        if reply.length.is_none() {
+            return Err(format!("no path to {:?}", drive.goal));
+        }
+        let mut path = reply.waypoints;
+        if let Some(b) = drive.reach.and_then(|i| self.known_box(i)) {
+            // Stop at the first waypoint within reach instead of driving up to the box:
+            // shorter, and the braking profile plans for the real stopping point.
+            let within = self.reach - self.tuning.reach_margin;
+            if box_distance(&b, here) <= within {
+                path.clear();
+            } else if let Some(i) = path.iter().position(|p| box_distance(&b, *p) <= within) {
+                path.truncate(i + 1);
+            }
+        }
+        if path.is_empty() {
+            path.push(here);
+        }
+        drive.best = path_length(here, &path);
+        self.control.set_mode(Mode::Follow {
+            path,
+            next: 0,
+            tolerance: drive.tolerance,
+        });
+        Ok(())
+    }
+
+    /// Starts `goal`; returns a terminal state when it ends at once.
+    fn start(&mut self, goal: &ActuationGoal, tick: u64, ctx: &mut Ctx<'_>) -> Option<GoalState> {
+        let drive = |goal: PathGoal, tolerance: f64, reach: Option<u32>| Drive {
+            goal,
+            tolerance,
+            reach,
+            planned: tick,
+            best: f64::INFINITY,
+            progress: tick,
+        };
+        let (job, end) = match goal.kind {
+            GoalKind::Navigate { target, tolerance } => {
+                let tolerance = tolerance.max(self.tuning.min_tolerance);
+                let mut d = drive(PathGoal::Point(target), tolerance, None);
+                let end = self.plan(&mut d, tick, ctx).err().map(GoalState::Failed);
+                (Job::Drive(d), end)
+            }
+            GoalKind::Reach { instance } => {
+                let tolerance = self.tuning.reach_tolerance;
+                let mut d = drive(PathGoal::Object(instance), tolerance, Some(instance));
+                let end = self.plan(&mut d, tick, ctx).err().map(GoalState::Failed);
+                (Job::Drive(d), end)
+            }
+            GoalKind::Open { instance } => {
+                self.control.set_mode(Mode::Idle);
+                let already = self.objects.get(&instance).is_some_and(|k| k.open);
+                if !already {
+                    ctx.publish(
+                        self.keys.articulate(),
+                        Msg::Articulate(Articulate {
+                            instance,
+                            action: ArticulateAction::Open,
+                        }),
+                    );
+                }
+                let job = Job::Open {
+                    instance,
+                    sent: tick,
+                    confirmed: already,
+                };
+                (job, None)
+            }
+            GoalKind::Turn { angle } => {
+                self.control.set_mode(Mode::Rotate {
+                    remaining: angle,
+                    last_yaw: None,
+                    tolerance: self.tuning.angle_tolerance,
+                });
+                (Job::Turn, None)
+            }
+            GoalKind::Stop => {
+                self.control.set_mode(Mode::Idle);
+                (Job::Stop, None)
+            }
+        };
+        self.active = Some(Active {
+            id: goal.id,
+            start_odometer: self.odometer,
+            job,
+        });
+        end
+    }
+
+    /// Checks the active goal after this tick's command; returns its end, if reached.
+    fn supervise(&mut self, tick: u64, ctx: &mut Ctx<'_>) -> Option<GoalState> {
+        let mut active = self.active.take()?;
+        let end = match &mut active.job {
+            Job::Drive(drive) => match self.supervise_drive(drive, tick, ctx) {
+                DriveStep::Going => None,
+                DriveStep::Ended(state) => Some(state),
+                DriveStep::Face(point) => {
+                    self.control.set_mode(Mode::Face {
+                        point,
+                        tolerance: self.tuning.angle_tolerance,
+                    });
+                    active.job = Job::Face;
+                    None
+                }
+            },
+            Job::Face | Job::Turn => self.control.arrived.then_some(GoalState::Succeeded),
+            Job::Stop => self.control.stopped().then_some(GoalState::Succeeded),
+            Job::Open {
+                sent, confirmed, ..
+            } => {
+                if *confirmed {
+                    Some(GoalState::Succeeded)
+                } else if tick.saturating_sub(*sent) >= self.ticks(self.tuning.open_timeout) {
+                    Some(GoalState::Failed("open failed".into()))
+                } else {
+                    None
+                }
+            }
+        };
+        if end.is_none() {
+            self.active = Some(active);
+        } else {
+            self.finished(active, end.clone(), ctx);
+        }
+        end
+    }
+
+    fn finished(&mut self, active: Active, end: Option<GoalState>, ctx: &mut Ctx<'_>) {
+        if let Some(state) = end {
+            debug!(goal = active.id, ?state, "goal ended");
+            self.control.set_mode(Mode::Idle);
+            let msg = self.status(active.id, active.start_odometer, state);
+            ctx.publish(self.keys.actuation_status(), msg);
+        }
+    }
+
+    fn supervise_drive(&mut self, drive: &mut Drive, tick: u64, ctx: &mut Ctx<'_>) -> DriveStep {
+        if self.control.arrived {
+            let Some(instance) = drive.reach else {
+                return DriveStep::Ended(GoalState::Succeeded);
+            };
+            let (Some(b), Some(pose)) = (self.known_box(instance), self.pose) else {
+                // Nothing to face: the path's end is as close as mapping can take us.
+                return DriveStep::Ended(GoalState::Succeeded);
+            };
+            if box_distance(&b, pose.xy()) > self.reach {
+                return DriveStep::Ended(GoalState::Failed(format!(
+                    "could not get within reach of object {instance}"
+                )));
+            }
+            let c = b.centre();
+            return DriveStep::Face([c[0], c[1]]);
+        }
+        if self.control.remaining < drive.best - self.tuning.progress {
+            drive.best = self.control.remaining;
+            drive.progress = tick;
+        }
+        let stalled = tick.saturating_sub(drive.progress);
+        if stalled >= self.ticks(self.tuning.stall_fail) {
+            return DriveStep::Ended(GoalState::Failed("no progress".into()));
+        }
+        let due = tick.saturating_sub(drive.planned) >= self.ticks(self.tuning.replan_period);
+        if due || stalled == self.ticks(self.tuning.stall_replan) {
+            if let Err(reason) = self.plan(drive, tick, ctx) {
+                return DriveStep::Ended(GoalState::Failed(reason));
+            }
+        }
+        DriveStep::Going
+    }
+}
+
+enum DriveStep {
+    Going,
+    Face([f64; 2]),
+    Ended(GoalState),
+}
+
+impl Node for ActuationNode {
+    fn spec(&self) -> NodeSpec {
+        NodeSpec::new(Self::NAME, Role::Robot)
+            .subscribe(self.keys.goal())
+            .subscribe(self.keys.odom())
+            .subscribe(self.keys.objects())
+            .publish(self.keys.cmd_vel())
+            .publish(self.keys.articulate())
+            .publish(self.keys.actuation_status())
+            .query(self.keys.path())
+    }
+
+    fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        match input.msg() {
+            Msg::ActuationGoal(goal) if input.key == self.keys.goal() => {
+                // The latest goal of a tick wins; earlier ones were superseded unseen.
+                self.incoming = Some(goal.clone());
+            }
+            Msg::Odometry(odom) if input.key == self.keys.odom() => {
+                if let Some(prev) = self.pose {
+                    self.odometer += prev.distance_to(odom.pose.xy());
+                }
+                self.pose = Some(odom.pose);
+            }
+            Msg::ObjectObservations(obs) if input.key == self.keys.objects() => self.observe(obs),
+            other => {
+                return Err(NodeError::Unexpected {
+                    key: input.key.clone(),
+                    schema: other.schema().to_string(),
+                })
+            }
+        }
+        Ok(())
+    }
+
+    fn on_tick(&mut self, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+        let tick = ctx.tick();
+        if let Some(goal) = self.incoming.take() {
+            if self.active.as_ref().is_some_and(|a| a.id == goal.id) {
+                // A repeated goal is the same goal: keep executing it.
+            } else {
+                if let Some(old) = self.active.take() {
+                    let msg = self.status(
+                        old.id,
+                        old.start_odometer,
+                        GoalState::Failed("preempted".into()),
+                    );
+                    ctx.publish(self.keys.actuation_status(), msg);
+                }
+                debug!(goal = goal.id, kind = ?goal.kind, "goal started");
+                let msg = self.status(goal.id, self.odometer, GoalState::Active);
+                ctx.publish(self.keys.actuation_status(), msg);
+                if let Some(end) = self.start(&goal, tick, ctx) {
+                    let active = self.active.take();
+                    if let Some(active) = active {
+                        self.finished(active, Some(end), ctx);
+                    }
+                }
+            }
+        }
+        let cmd = match self.pose {
+            Some(pose) => control(&mut self.control, pose, self.dt),
+            None => {
+                // Without odometry the only safe command is braking.
+                let cmd = limit(
+                    CmdVel::default(),
+                    self.control.last,
+                    &self.control.limits,
+                    self.dt,
+                );
+                self.control.last = cmd;
+                cmd
+            }
+        };
+        ctx.publish(self.keys.cmd_vel(), Msg::CmdVel(cmd));
+        self.supervise(tick, ctx);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,182 @@
+//! Frontier extraction, as MoMa-LLM: free cells in the robot's 8-connected free component
+//! that have an unexplored 4-neighbour and no occupied 8-neighbour, clustered
+//! 8-connected; small clusters are dropped and each cluster is centred on its medoid.
+//! Reads the map, never writes it.
+
+use cmar_msgs::{Cell, Frontier, FrontierKind};
+
+use crate::bev::Bev;
+use crate::grid::CellXY;
+
+/// Clusters below this many cells (0.3 m at 5 cm) are dropped: a sliver that thin is a
+/// rounding artefact at an obstacle's edge, not an opening worth a decision.
+pub const MIN_FRONTIER_CELLS: usize = 6;
+/// Medoid candidates per cluster: above this, every k-th cell is tried, which keeps the
+/// cost linear in the cluster size while staying within a few cells of the true medoid.
+const MEDOID_CANDIDATES: usize = 256;
+/// How far from the robot's cell a free seed is looked for (cells), when the robot stands
+/// on a cell that is not free (its footprint is cleared on odometry, so this is rare).
+const SEED_SEARCH: i32 = 10;
+
+const N4: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
+const N8: [(i32, i32); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (-1, 1),
+    (1, -1),
+    (-1, -1),
+];
+
+/// Reusable buffers: a frontier pass allocates nothing once warm.
+#[derive(Debug, Clone, Default)]
+pub struct FrontierScratch {
+    /// `epoch` marks a cell visited by this pass's flood fill.
+    visited: Vec<u32>,
+    epoch: u32,
+    /// 1 = frontier cell, 2 = already clustered; reset through `cells` after each pass.
+    state: Vec<u8>,
+    queue: Vec<u32>,
+    cells: Vec<u32>,
+    cluster: Vec<u32>,
+}
+
+impl FrontierScratch {
+    fn reset(&mut self, n: usize) {
+        if self.visited.len() != n {
+            self.visited = vec![0; n];
+            self.state = vec![0; n];
+            self.epoch = 0;
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            // Wrapped after 4 billion passes: clear once rather than misread old marks.
+            self.visited.iter_mut().for_each(|v| *v = 0);
+            self.epoch = 1;
+        }
+        self.queue.clear();
+        self.cells.clear();
+    }
+}
+
+fn seed(bev: &Bev, robot: [f64; 2]) -> Option<usize> {
+    let geom = bev.geometry();
+    let (c, r) = geom.cell_of(robot);
+    let mut best: Option<(i32, usize)> = None;
+    for dy in -SEED_SEARCH..=SEED_SEARCH {
+        for dx in -SEED_SEARCH..=SEED_SEARCH {
+            let Some(i) = geom.index_checked((c + dx, r + dy)) else {
+                continue;
+            };
+            let d = dx * dx + dy * dy;
+            if bev.cell(i) == Cell::Free && best.is_none_or(|b| d < b.0) {
+                best = Some((d, i));
+            }
+        }
+    }
+    best.map(|b| b.1)
+}
+
+/// The frontiers reachable from `robot`, numbered in row-major order of their first cell.
+pub fn extract(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Frontier> {
+    let geom = *bev.geometry();
+    s.reset(geom.len());
+    let Some(start) = seed(bev, robot) else {
+        return Vec::new();
+    };
+    let epoch = s.epoch;
+    let at = |xy: CellXY| geom.index_checked(xy);
+
+    // Flood the free component, noting frontier cells on the way.
+    s.visited[start] = epoch;
+    s.queue.push(start as u32);
+    while let Some(i) = s.queue.pop() {
+        let xy = geom.cell_at(i as usize);
+        let mut near_unexplored = false;
+        let mut near_occupied = false;
+        for (k, (dx, dy)) in N8.iter().enumerate() {
+            let Some(j) = at((xy.0 + dx, xy.1 + dy)) else {
+                continue;
+            };
+            match bev.cell(j) {
+                Cell::Free => {
+                    if s.visited[j] != epoch {
+                        s.visited[j] = epoch;
+                        s.queue.push(j as u32);
+                    }
+                }
+                Cell::Unexplored => near_unexplored |= k < N4.len(),
+                Cell::Occupied => near_occupied = true,
+            }
+        }
+        if near_unexplored && !near_occupied {
+            s.state[i as usize] = 1;
+            s.cells.push(i);
+        }
+    }
+
+    // Cluster 8-connected, seeds in row-major order so ids do not depend on the flood.
+    s.cells.sort_unstable();
+    let mut frontiers = Vec::new();
+    for k in 0..s.cells.len() {
+        let seed = s.cells[k] as usize;
+        if s.state[seed] != 1 {
+            continue;
+        }
+        s.state[seed] = 2;
+        s.cluster.clear();
+        s.queue.push(seed as u32);
+        while let Some(i) = s.queue.pop() {
+            s.cluster.push(i);
+            let xy = geom.cell_at(i as usize);
+            for (dx, dy) in N8 {
+                if let Some(j) = at((xy.0 + dx, xy.1 + dy)) {
+                    if s.state[j] == 1 {
+                        s.state[j] = 2;
+                        s.queue.push(j as u32);
+                    }
+                }
+            }
+        }
+        if s.cluster.len() < MIN_FRONTIER_CELLS {
+            continue;
+        }
+        s.cluster.sort_unstable();
+        let medoid = medoid(&geom, &s.cluster);
+        frontiers.push(Frontier {
+            id: frontiers.len() as u32,
+            centre: geom.centre_of(geom.cell_at(medoid)),
+            cells: s.cluster.len() as u32,
+            // Deciding LEADING_OUT needs the room footprints of the Voronoi stage.
+            kind: FrontierKind::Within,
+            room: None,
+        });
+    }
+    for &i in &s.cells {
+        s.state[i as usize] = 0;
+    }
+    frontiers
+}
+
+/// The cluster cell with the least summed distance to the others (ties: lowest index).
+fn medoid(geom: &crate::grid::GridGeometry, cluster: &[u32]) -> usize {
+    let xy: Vec<(f64, f64)> = cluster
+        .iter()
+        .map(|&i| {
+            let (c, r) = geom.cell_at(i as usize);
+            (c as f64, r as f64)
+        })
+        .collect();
+    let stride = cluster.len().div_ceil(MEDOID_CANDIDATES).max(1);
+    let mut best = (f64::INFINITY, cluster[0] as usize);
+    for k in (0..cluster.len()).step_by(stride) {
+        let (x, y) = xy[k];
+        let sum: f64 = xy.iter().map(|&(a, b)| (a - x).hypot(b - y)).sum();
+        if sum < best.0 {
+            best = (sum, cluster[k] as usize);
+        }
+    }
+    best.1
+}

@@ -1,0 +1,228 @@
+//! Path queries: which cells to plan between, then `astar`. Owns the snapping of start
+//! and goal out of the inflation and the choice of the cell from which an object is
+//! reached; the connected components it checks reachability with are rebuilt lazily,
+//! only when a query arrives after the map changed.
+
+use cmar_msgs::PathReply;
+
+use crate::astar::{metres_to_cost, prune, search, search_with, traversal, Traversal};
+use crate::bev::Bev;
+use crate::components::Components;
+use crate::grid::CellXY;
+
+/// How far a start or goal inside the inflation is moved to the nearest traversable
+/// cell: a little more than the inflation radius, so a robot pressed against a wall
+/// still gets out, but a goal inside a large obstacle is refused rather than moved.
+pub const SNAP_RADIUS_M: f64 = 1.0;
+/// How far beyond `reach` of an object's footprint a fallback approach cell is searched.
+pub const OBJECT_SEARCH_M: f64 = 3.0;
+/// Approach cells up to this much farther from the footprint than the nearest one are as
+/// good: a box rasterised to 5 cm cells makes a few centimetres meaningless, and among
+/// them the cheapest to reach is taken rather than one round the far side.
+pub const APPROACH_SLACK_M: f64 = 0.15;
+
+/// Distance from a point to an axis-aligned rectangle (0 inside).
+fn rect_distance(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> f64 {
+    let dx = (min[0] - p[0]).max(p[0] - max[0]).max(0.0);
+    let dy = (min[1] - p[1]).max(p[1] - max[1]).max(0.0);
+    dx.hypot(dy)
+}
+
+/// Where a path should end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Goal {
+    Point([f64; 2]),
+    /// The reachable cell nearest to this footprint, within `reach` of it when possible.
+    Footprint {
+        min: [f64; 2],
+        max: [f64; 2],
+        reach: f64,
+    },
+}
+
+#[derive(Debug, Clone)]
+pub struct Planner {
+    components: Components,
+    /// Cell offsets within `SNAP_RADIUS_M`, nearest first (ties by row then column).
+    snap: Vec<CellXY>,
+}
+
+impl Planner {
+    pub fn new(resolution: f64) -> Self {
+        let r = (SNAP_RADIUS_M / resolution).ceil() as i32;
+        let mut snap: Vec<CellXY> = (-r..=r)
+            .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+            .filter(|(dx, dy)| dx * dx + dy * dy <= r * r)
+            .collect();
+        snap.sort_by_key(|&(dx, dy)| (dx * dx + dy * dy, dy, dx));
+        Self {
+            components: Components::default(),
+            snap,
+        }
+    }
+
+    /// The nearest traversable cell to `p` (in component `want`, when given), and whether
+    /// it had to be moved there.
+    fn snap(&self, bev: &Bev, p: [f64; 2], want: Option<u32>) -> Option<(usize, bool)> {
+        let geom = bev.geometry();
+        let (c, r) = geom.cell_of(p);
+        self.snap.iter().find_map(|&(dx, dy)| {
+            let i = geom.index_checked((c + dx, r + dy))?;
+            let l = self.components.of(bev, i);
+            (l != 0 && want.is_none_or(|w| w == l)).then_some((i, (dx, dy) != (0, 0)))
+        })
+    }
+
+    /// The best approach tier of a footprint among cells of component `want`: within
+    /// reach first, then free before unexplored; and the nearest distance in that tier.
+    fn nearest_tier(
+        &self,
+        bev: &Bev,
+        min: [f64; 2],
+        max: [f64; 2],
+        reach: f64,
+        want: u32,
+    ) -> Option<(bool, Traversal, f64)> {
+        let geom = bev.geometry();
+        let margin = reach + OBJECT_SEARCH_M;
+        let lo = geom.cell_of([min[0] - margin, min[1] - margin]);
+        let hi = geom.cell_of([max[0] + margin, max[1] + margin]);
+        let (c0, r0) = (lo.0.max(0), lo.1.max(0));
+        let (c1, r1) = (
+            hi.0.min(geom.width as i32 - 1),
+            hi.1.min(geom.height as i32 - 1),
+        );
+        let mut best: Option<(bool, Traversal, f64)> = None;
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                let i = geom.index((c, r));
+                if self.components.of(bev, i) != want {
+                    continue;
+                }
+                let d = rect_distance(geom.centre_of((c, r)), min, max);
+                let key = (d > reach, traversal(bev, i), d);
+                let better = best.is_none_or(|b| {
+                    (key.0, key.1)
+                        .cmp(&(b.0, b.1))
+                        .then(key.2.total_cmp(&b.2))
+                        .is_lt()
+                });
+                if better {
+                    best = Some(key);
+                }
+            }
+        }
+        best
+    }
+
+    /// Plans from `from` to `goal` on the current map. No path is `length: None`.
+    pub fn plan(&mut self, bev: &Bev, from: [f64; 2], goal: &Goal) -> PathReply {
+        let none = PathReply {
+            length: None,
+            waypoints: Vec::new(),
+        };
+        self.components.update(bev);
+        let Some((start, start_moved)) = self.snap(bev, from, None) else {
+            return none;
+        };
+        let want = self.components.of(bev, start);
+        let (target, end) = match *goal {
+            Goal::Point(g) => match self.snap(bev, g, Some(want)) {
+                Some((t, moved)) => (t, (!moved).then_some(g)),
+                None => return none,
+            },
+            Goal::Footprint { min, max, reach } => {
+                return self.plan_to_footprint(bev, from, (start, start_moved), min, max, reach)
+            }
+        };
+        // Same component: A* cannot fail, and never floods the map looking.
+        let Some(cells) = search(bev, start, target) else {
+            return none;
+        };
+        Self::reply(bev, from, start_moved, &cells, end)
+    }
+
+    /// The cheapest path to any cell of the best approach tier within `APPROACH_SLACK_M`
+    /// of the nearest one (one multi-goal A*, its heuristic the distance still to go).
+    fn plan_to_footprint(
+        &self,
+        bev: &Bev,
+        from: [f64; 2],
+        (start, start_moved): (usize, bool),
+        min: [f64; 2],
+        max: [f64; 2],
+        reach: f64,
+    ) -> PathReply {
+        let want = self.components.of(bev, start);
+        let Some((beyond, class, nearest)) = self.nearest_tier(bev, min, max, reach, want) else {
+            return PathReply {
+                length: None,
+                waypoints: Vec::new(),
+            };
+        };
+        let mut within = nearest + APPROACH_SLACK_M;
+        if !beyond {
+            within = within.min(reach);
+        }
+        let geom = *bev.geometry();
+        let dist = |i: usize| rect_distance(geom.centre_of(geom.cell_at(i)), min, max);
+        let cells = search_with(
+            bev,
+            start,
+            |i| metres_to_cost(dist(i) - within, geom.resolution),
+            |i| {
+                traversal(bev, i) == class
+                    && dist(i) <= within
+                    && self.components.of(bev, i) == want
+            },
+        );
+        match cells {
+            Some(cells) => Self::reply(bev, from, start_moved, &cells, None),
+            None => PathReply {
+                length: None,
+                waypoints: Vec::new(),
+            },
+        }
+    }
+
+    /// Waypoints from `from` along the pruned cells; the last is `end` when given (an
+    /// exact goal point), else the last cell's centre.
+    fn reply(
+        bev: &Bev,
+        from: [f64; 2],
+        start_moved: bool,
+        cells: &[usize],
+        end: Option<[f64; 2]>,
+    ) -> PathReply {
+        let (Some(&start), Some(&target)) = (cells.first(), cells.last()) else {
+            return PathReply {
+                length: None,
+                waypoints: Vec::new(),
+            };
+        };
+        let kept = prune(bev, cells);
+        let geom = bev.geometry();
+        let centre = |i: usize| geom.centre_of(geom.cell_at(i));
+        let mut waypoints = vec![from];
+        if start_moved {
+            waypoints.push(centre(start));
+        }
+        waypoints.extend(kept.iter().skip(1).map(|&i| centre(i)));
+        let end = end.unwrap_or_else(|| centre(target));
+        if kept.len() > 1 {
+            if let Some(last) = waypoints.last_mut() {
+                *last = end;
+            }
+        } else if waypoints.last() != Some(&end) {
+            waypoints.push(end);
+        }
+        let length = waypoints
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum();
+        PathReply {
+            length: Some(length),
+            waypoints,
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! A* paths on painted grids: lengths, walls, snapping and object goals.
+
+use cmar_mapping::{grid::bresenham, Bev, Goal, MapConfig, MapError, Mapper, Planner};
+use cmar_msgs::{Aabb3, Cell, ObjectObservations, ObservedObject, PathGoal, PathRequest, Pose2};
+use cmar_node::Params;
+
+fn cfg() -> MapConfig {
+    MapConfig::from_params(&Params::default())
+}
+
+/// Paints every cell whose centre lies in the rectangle.
+fn paint(bev: &mut Bev, min: [f64; 2], max: [f64; 2], cell: Cell) {
+    let g = *bev.geometry();
+    let (lo, hi) = (g.cell_of(min), g.cell_of(max));
+    for r in lo.1.max(0)..=hi.1.min(g.height as i32 - 1) {
+        for c in lo.0.max(0)..=hi.0.min(g.width as i32 - 1) {
+            let p = g.centre_of((c, r));
+            if (min[0]..=max[0]).contains(&p[0]) && (min[1]..=max[1]).contains(&p[1]) {
+                bev.set((c, r), cell);
+            }
+        }
+    }
+}
+
+fn free_bev() -> Bev {
+    let mut bev = Bev::new(cfg().bev, [0.0, 0.0]);
+    paint(&mut bev, [-10.0, -10.0], [10.0, 10.0], Cell::Free);
+    bev
+}
+
+/// Every cell along every segment of the path, sampled every few centimetres.
+fn crosses_blocked(bev: &Bev, waypoints: &[[f64; 2]]) -> bool {
+    let g = bev.geometry();
+    waypoints.windows(2).any(|w| {
+        let d = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        let n = (d / 0.01).ceil() as usize + 1;
+        (0..=n).any(|k| {
+            let t = k as f64 / n as f64;
+            let p = [
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ];
+            let i = g.index(g.cell_of(p));
+            bev.cell(i) == Cell::Occupied
+        })
+    })
+}
+
+#[test]
+fn on_an_empty_grid_the_path_is_the_straight_line() {
+    let mut planner = Planner::new(cfg().bev.resolution);
+    let unexplored = Bev::new(cfg().bev, [0.0, 0.0]);
+    for bev in [free_bev(), unexplored] {
+        for (from, to) in [
+            ([0.12, -0.07], [7.31, 4.13]),
+            ([-3.0, 2.0], [5.0, -6.0]),
+            ([0.0, 0.0], [0.0, 9.0]),
+            ([1.0, 1.0], [1.01, 1.02]),
+        ] {
+            let reply = planner.plan(&bev, from, &Goal::Point(to));
+            let len = reply.length.expect("a path");
+            let straight = (to[0] - from[0]).hypot(to[1] - from[1]);
+            assert!(
+                (len - straight).abs() <= 0.05,
+                "{from:?}->{to:?}: {len} vs {straight}"
+            );
+            assert_eq!(reply.waypoints.first(), Some(&from));
+            assert_eq!(reply.waypoints.last(), Some(&to));
+        }
+    }
+}
+
+#[test]
+fn no_path_goes_through_a_wall_and_one_goes_around_it() {
+    let mut bev = free_bev();
+    paint(&mut bev, [2.0, -3.0], [2.05, 3.0], Cell::Occupied);
+    let mut planner = Planner::new(cfg().bev.resolution);
+    let reply = planner.plan(&bev, [0.0, 0.0], &Goal::Point([4.0, 0.0]));
+    let len = reply.length.expect("a way around");
+    // Around the end of the wall: at least up 3.35 m and back down.
+    let detour = 2.0 * (2.0f64.hypot(3.35));
+    assert!(len >= detour - 0.05, "{len} < {detour}");
+    assert!(len < detour + 1.0, "{len}");
+    assert!(
+        !crosses_blocked(&bev, &reply.waypoints),
+        "{:?}",
+        reply.waypoints
+    );
+
+    // A wall across the whole grid: no path at all.
+    let g = *bev.geometry();
+    let top = g.origin[1] + g.height as f64 * g.resolution;
+    paint(&mut bev, [2.0, g.origin[1]], [2.05, top], Cell::Occupied);
+    let reply = planner.plan(&bev, [0.0, 0.0], &Goal::Point([4.0, 0.0]));
+    assert_eq!(reply.length, None);
+    assert!(reply.waypoints.is_empty());
+}
+
+#[test]
+fn starts_and_goals_inside_the_inflation_are_snapped_out() {
+    let mut bev = free_bev();
+    paint(&mut bev, [1.0, -2.0], [1.05, 2.0], Cell::Occupied);
+    let mut planner = Planner::new(cfg().bev.resolution);
+    // Start 0.15 m from the wall, goal on the wall itself.
+    let reply = planner.plan(&bev, [0.85, 0.0], &Goal::Point([1.0, 0.5]));
+    let len = reply.length.expect("snapped");
+    assert!(len < 1.0, "{len}");
+    let end = reply.waypoints.last().unwrap();
+    assert!(end[0] < 1.0 - 0.3, "{end:?}");
+    // A goal deep inside a large obstacle is refused, not moved across the map.
+    paint(&mut bev, [4.0, -4.0], [8.0, 4.0], Cell::Occupied);
+    let reply = planner.plan(&bev, [0.0, 0.0], &Goal::Point([6.0, 0.0]));
+    assert_eq!(reply.length, None);
+}
+
+fn observed(instance: u32, bbox: Aabb3) -> ObjectObservations {
+    ObjectObservations {
+        stamp: 0.0,
+        robot: Pose2::default(),
+        objects: vec![ObservedObject {
+            instance,
+            category: "cabinet".into(),
+            bbox,
+            openable: true,
+            open: false,
+            pixels: 100,
+            seen: true,
+        }],
+        container_view: None,
+    }
+}
+
+#[test]
+fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
+    let mut mapper = Mapper::new(cfg());
+    mapper.set_robot(Pose2::new(0.0, 0.0, 0.0));
+    let bev = mapper.bev_or_create([0.0, 0.0]);
+    paint(bev, [-10.0, -10.0], [10.0, 10.0], Cell::Free);
+    // A cabinet against a wall that runs along x = 3.6 .. 3.65.
+    paint(bev, [3.6, -4.0], [3.65, 4.0], Cell::Occupied);
+    paint(bev, [3.0, -0.4], [3.6, 0.4], Cell::Occupied);
+    let bbox = Aabb3 {
+        min: [3.0, -0.4, 0.0],
+        max: [3.6, 0.4, 0.9],
+    };
+    mapper.observe_objects(&observed(30, bbox));
+    let reply = mapper
+        .path(&PathRequest {
+            from: [0.0, 0.0],
+            goal: PathGoal::Object(30),
+        })
+        .unwrap();
+    let len = reply.length.expect("a path to the cabinet");
+    let end = *reply.waypoints.last().unwrap();
+    let reach = Params::default().fetch.reach;
+    let dx = (bbox.min[0] - end[0]).max(end[0] - bbox.max[0]).max(0.0);
+    let dy = (bbox.min[1] - end[1]).max(end[1] - bbox.max[1]).max(0.0);
+    let d = dx.hypot(dy);
+    assert!(d <= reach, "{end:?} is {d} m from the box");
+    // Near-nearest reachable: just outside the inflation, in front of the cabinet.
+    assert!(d < 0.35 + 0.15 + 0.05, "{end:?} is {d} m from the box");
+    assert!(end[0] < 3.0, "{end:?}");
+    assert!((len - 2.6).abs() < 0.3, "{len}");
+
+    let unknown = mapper.path(&PathRequest {
+        from: [0.0, 0.0],
+        goal: PathGoal::Object(99),
+    });
+    assert_eq!(unknown, Err(MapError::UnknownObject(99)));
+    let bad = mapper.path(&PathRequest {
+        from: [f64::NAN, 0.0],
+        goal: PathGoal::Point([1.0, 0.0]),
+    });
+    assert!(matches!(bad, Err(MapError::BadRequest(_))));
+}
+
+#[test]
+fn known_free_space_is_preferred_to_the_unknown() {
+    // A free corridor that bends, through unexplored space: the path keeps to it.
+    let mut bev = Bev::new(cfg().bev, [0.0, 0.0]);
+    paint(&mut bev, [-0.5, -0.5], [5.5, 0.5], Cell::Free);
+    paint(&mut bev, [4.5, -0.5], [5.5, 5.5], Cell::Free);
+    let mut planner = Planner::new(cfg().bev.resolution);
+    let reply = planner.plan(&bev, [0.0, 0.0], &Goal::Point([5.0, 5.0]));
+    let len = reply.length.unwrap();
+    // Cutting the inside corner of the 1 m corridor: 2 * hypot(4.5, 0.5) = 9.06 m.
+    assert!((9.0..9.5).contains(&len), "{len}");
+    // Every cell each segment runs through (its Bresenham line) is known free.
+    let g = *bev.geometry();
+    for w in reply.waypoints.windows(2) {
+        bresenham(g.cell_of(w[0]), g.cell_of(w[1]), |xy, _, _| {
+            assert_eq!(bev.get(xy), Some(Cell::Free), "{w:?} at {xy:?}");
+            true
+        });
+    }
+}

@@ -1,0 +1,352 @@
+//! `cmar episode`: one object-search episode through the whole robot graph, under the
+//! lockstep executor or over zenoh (every node in its own session), with the paper's
+//! metrics computed from the bridge's ground truth.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use cmar_msgs::{GroundTruth, Keys, Msg, Pose2, SimControl, SimReply, TaskState, TaskStatus};
+use cmar_node::lockstep::StepOutcome;
+use cmar_node::{Graph, Lockstep, Params};
+use cmar_runtime::{run_node, Observer, RunOptions};
+use cmar_sim::{Episode, Scene};
+use serde::Serialize;
+use zenoh::Wait;
+
+use crate::graphs;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Executor {
+    /// All nodes in one thread over an in-memory bus (deterministic, fast).
+    Lockstep,
+    /// Every node in its own zenoh session, through an in-process router on loopback.
+    Zenoh,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct EpisodeArgs {
+    /// Scene file (JSON); the episode is drawn from it with --target and --seed.
+    #[arg(long, default_value = "config/scenes/fixture_house.json")]
+    pub scene: PathBuf,
+    /// Target object category.
+    #[arg(long, default_value = "Mug")]
+    pub target: String,
+    /// An episode file instead of --scene/--target/--seed.
+    #[arg(long)]
+    pub episode: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Planner: greedy or random.
+    #[arg(long, default_value = "greedy")]
+    pub planner: String,
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub executor: Executor,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the episode (BEV map, path, opened containers, targets) to this PNG.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    #[command(flatten)]
+    pub net: crate::NetArgs,
+}
+
+/// The paper's metrics of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
+    pub success: bool,
+    pub spl: f64,
+    /// Object interactions: opening actions.
+    pub oi: u32,
+    /// Distance travelled (m).
+    pub dt: f64,
+    /// High-level decisions.
+    pub steps: u32,
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub failure: Option<String>,
+    pub shortest_path: Option<f64>,
+}
+
+/// Success needs the planner's done() *and* a target seen by the bridge's rule.
+pub fn outcome(status: &TaskStatus, gt: &GroundTruth, wall_s: f64) -> Outcome {
+    let failure = match &status.state {
+        TaskState::Done { .. } if gt.target_seen => None,
+        TaskState::Done { .. } => Some("done() without having seen the target".to_string()),
+        TaskState::Failed(reason) => Some(reason.clone()),
+        TaskState::Running => Some("still running at the tick limit".to_string()),
+    };
+    let success = failure.is_none();
+    let spl = match (success, gt.shortest_path) {
+        (true, Some(l)) => l / l.max(gt.distance_travelled).max(1e-9),
+        _ => 0.0,
+    };
+    Outcome {
+        success,
+        spl,
+        oi: gt.object_interactions,
+        dt: gt.distance_travelled,
+        steps: status.steps,
+        ticks: gt.tick,
+        wall_s,
+        failure,
+        shortest_path: gt.shortest_path,
+    }
+}
+
+/// What a lockstep run leaves for rendering.
+pub struct Trace {
+    pub trajectory: Vec<Pose2>,
+    pub bev: Option<Arc<cmar_msgs::BevMap>>,
+}
+
+fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
+    match &args.episode {
+        Some(path) => Ok(Episode::load(path)?),
+        None => {
+            let scene = Scene::load(&args.scene)?;
+            Ok(Episode::ios(scene, &args.target, args.seed, &params.fetch)?)
+        }
+    }
+}
+
+fn terminal(status: &Option<TaskStatus>) -> bool {
+    status.as_ref().is_some_and(|s| s.state.is_terminal())
+}
+
+/// Runs an episode under the lockstep executor.
+pub fn run_lockstep(params: &Params, episode: &Episode, planner: &str) -> Result<(Outcome, Trace)> {
+    let started = Instant::now();
+    let keys = Keys::new(&params.robot.id)?;
+    let nodes = graphs::robot_nodes(&keys, params, Some(episode.clone()), planner)?;
+    let mut bus = Lockstep::new(nodes, &keys.sim_all())?;
+    let status_tap = bus.tap(&keys.task_status());
+    let odom_tap = bus.tap(&keys.odom());
+    let bev_tap = bus.tap(&keys.bev());
+    let mut status = None;
+    let mut trace = Trace {
+        trajectory: Vec::new(),
+        bev: None,
+    };
+    loop {
+        let step = bus.step();
+        for input in bus.drain_tap(status_tap) {
+            if let Msg::TaskStatus(s) = input.stamped.msg {
+                status = Some(s);
+            }
+        }
+        for input in bus.drain_tap(odom_tap) {
+            if let Msg::Odometry(o) = input.stamped.msg {
+                trace.trajectory.push(o.pose);
+            }
+        }
+        if let Some(input) = bus.drain_tap(bev_tap).pop() {
+            if let Msg::BevMap(b) = input.stamped.msg {
+                trace.bev = Some(b);
+            }
+        }
+        match step {
+            StepOutcome::Ticked(_) if !terminal(&status) => {}
+            _ => break,
+        }
+    }
+    // One more tick lets the bridge see the terminal status and freeze its metrics.
+    bus.step();
+    let gt = match bus.query(&keys.ground_truth(), None)? {
+        Msg::GroundTruth(gt) => gt,
+        other => bail!("ground truth answered with {}", other.schema()),
+    };
+    let status = status.ok_or_else(|| anyhow!("the planner never reported a task status"))?;
+    Ok((outcome(&status, &gt, started.elapsed().as_secs_f64()), trace))
+}
+
+/// Runs an episode over zenoh: an in-process router, every node in its own session, and
+/// a supervisor session that resets the bridge, waits for the end and reads the metrics.
+pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Result<Outcome> {
+    let started = Instant::now();
+    let mut net = args.net.clone();
+    let port = net.endpoint.is_none().then(free_port).transpose()?;
+    if let Some(port) = port {
+        net.endpoint = Some(format!("tcp/127.0.0.1:{port}"));
+    }
+    let _router = crate::deploy::open_router(&net)?;
+    let keys = Keys::new(&params.robot.id)?;
+    let nodes = graphs::robot_nodes(&keys, params, None, &args.planner)?;
+    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut handles = Vec::new();
+    for node in nodes {
+        handles.push(run_node(
+            node,
+            graph.clone(),
+            keys.clone(),
+            crate::deploy::peer_config(&net)?,
+            RunOptions::default(),
+            stop.clone(),
+        )?);
+    }
+    let result = supervise(&net, &keys, &names, episode, params, started);
+    stop.store(true, Ordering::SeqCst);
+    for h in handles {
+        h.join()?;
+    }
+    result
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn supervise(
+    net: &crate::NetArgs,
+    keys: &Keys,
+    names: &[String],
+    episode: &Episode,
+    params: &Params,
+    started: Instant,
+) -> Result<Outcome> {
+    let observer = Observer::open(crate::deploy::edge_config(net)?, keys.clone(), "supervisor")?;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let alive = observer.alive_nodes(Duration::from_millis(500))?;
+        if names.iter().all(|n| alive.contains(n)) {
+            break;
+        }
+        if Instant::now() > deadline {
+            bail!("nodes did not come up: expected {names:?}, alive {alive:?}");
+        }
+    }
+    let (_sub, statuses) = observer.subscribe(&keys.task_status())?;
+    let (_lsub, lost) = liveliness_losses(&observer, keys)?;
+    let reply = observer.query(
+        &keys.sim_control(),
+        Some(Msg::SimControl(SimControl::Reset {
+            episode_json: episode.to_json(),
+        })),
+        Duration::from_secs(10),
+    )?;
+    if let Msg::SimReply(SimReply::Error(e)) = reply {
+        bail!("the bridge refused the episode: {e}");
+    }
+    // Wall-clock guard: generous, an episode over loopback runs faster than real time.
+    let limit = Duration::from_secs_f64((params.sim.max_ticks as f64 * params.sim.dt).max(60.0));
+    let mut status: Option<TaskStatus> = None;
+    while !terminal(&status) {
+        if started.elapsed() > limit {
+            bail!("episode did not end within {limit:?}");
+        }
+        if let Ok(node) = lost.try_recv() {
+            let gt = ground_truth(&observer, keys).unwrap_or_default();
+            let status = TaskStatus {
+                state: TaskState::Failed(format!("node `{node}` lost its liveliness")),
+                steps: status.map(|s| s.steps).unwrap_or(0),
+                reasoner_calls: 0,
+                tokens: 0,
+            };
+            return Ok(outcome(&status, &gt, started.elapsed().as_secs_f64()));
+        }
+        if let Ok(input) = statuses.recv_timeout(Duration::from_millis(20)) {
+            if let Msg::TaskStatus(s) = input.stamped.msg {
+                status = Some(s);
+            }
+        }
+    }
+    // The bridge freezes its metrics at the tick after the terminal status.
+    let status = status.ok_or_else(|| anyhow!("no task status"))?;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let gt = ground_truth(&observer, keys)?;
+        if gt.finished || Instant::now() > deadline {
+            let _ = observer.query(&keys.sim_control(), Some(Msg::SimControl(SimControl::Stop)), Duration::from_secs(5));
+            return Ok(outcome(&status, &gt, started.elapsed().as_secs_f64()));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn ground_truth(observer: &Observer, keys: &Keys) -> Result<GroundTruth> {
+    match observer.query(&keys.ground_truth(), None, Duration::from_secs(5))? {
+        Msg::GroundTruth(gt) => Ok(gt),
+        other => bail!("ground truth answered with {}", other.schema()),
+    }
+}
+
+/// Names of nodes whose liveliness token disappears.
+fn liveliness_losses(
+    observer: &Observer,
+    keys: &Keys,
+) -> Result<(zenoh::pubsub::Subscriber<()>, std::sync::mpsc::Receiver<String>)> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let k = keys.clone();
+    let sub = observer
+        .session()
+        .liveliness()
+        .declare_subscriber(keys.alive_all())
+        .callback(move |sample| {
+            if sample.kind() == zenoh::sample::SampleKind::Delete {
+                if let Some(node) = k.node_of(sample.key_expr().as_str(), "alive") {
+                    let _ = tx.send(node.to_string());
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("watching liveliness: {e}"))?;
+    Ok((sub, rx))
+}
+
+pub fn run(args: &EpisodeArgs) -> Result<()> {
+    let params = crate::deploy::load_params(&args.net.params)?;
+    let episode = load_episode(args, &params)?;
+    let (outcome, trace) = match args.executor {
+        Executor::Lockstep => {
+            let (o, t) = run_lockstep(&params, &episode, &args.planner)?;
+            (o, Some(t))
+        }
+        Executor::Zenoh => (run_zenoh(args, &params, &episode)?, None),
+    };
+    if let Some(path) = &args.render {
+        let trace = match trace {
+            Some(t) => t,
+            None => run_lockstep(&params, &episode, &args.planner)?.1,
+        };
+        render(&episode, &trace, path)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&outcome)?);
+    } else {
+        println!(
+            "{} target {:?} from ({:.2}, {:.2}) with {} over {:?}",
+            episode.scene.name, episode.target, episode.start.x, episode.start.y, args.planner, args.executor
+        );
+        println!(
+            "success {}  SPL {:.3}  OI {}  DT {:.2} m  steps {}  ticks {}  wall {:.2} s{}",
+            outcome.success,
+            outcome.spl,
+            outcome.oi,
+            outcome.dt,
+            outcome.steps,
+            outcome.ticks,
+            outcome.wall_s,
+            outcome.failure.as_ref().map(|f| format!("  ({f})")).unwrap_or_default()
+        );
+    }
+    Ok(())
+}
+
+fn render(episode: &Episode, trace: &Trace, path: &PathBuf) -> Result<()> {
+    let targets: Vec<String> = episode
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.category == episode.target)
+        .map(|o| o.id.clone())
+        .collect();
+    let opened: Vec<String> = Vec::new();
+    let img = cmar_sim::render_topdown(&episode.scene, &trace.trajectory, &opened, &targets, trace.bev.as_deref());
+    img.save(path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
