@@ -32,7 +32,7 @@ pub struct EpisodeArgs {
     #[arg(long, default_value = "config/scenes/fixture_house.json")]
     pub scene: PathBuf,
     /// Target object category.
-    #[arg(long, default_value = "Mug")]
+    #[arg(long, default_value = "mug")]
     pub target: String,
     /// An episode file instead of --scene/--target/--seed.
     #[arg(long)]
@@ -44,6 +44,9 @@ pub struct EpisodeArgs {
     pub planner: String,
     #[arg(long, value_enum, default_value = "lockstep")]
     pub executor: Executor,
+    /// Print every decision and actuation status as it happens (lockstep).
+    #[arg(long)]
+    pub verbose: bool,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -118,7 +121,12 @@ fn terminal(status: &Option<TaskStatus>) -> bool {
 }
 
 /// Runs an episode under the lockstep executor.
-pub fn run_lockstep(params: &Params, episode: &Episode, planner: &str) -> Result<(Outcome, Trace)> {
+pub fn run_lockstep(
+    params: &Params,
+    episode: &Episode,
+    planner: &str,
+    verbose: bool,
+) -> Result<(Outcome, Trace)> {
     let started = Instant::now();
     let keys = Keys::new(&params.robot.id)?;
     let nodes = graphs::robot_nodes(&keys, params, Some(episode.clone()), planner)?;
@@ -126,6 +134,17 @@ pub fn run_lockstep(params: &Params, episode: &Episode, planner: &str) -> Result
     let status_tap = bus.tap(&keys.task_status());
     let odom_tap = bus.tap(&keys.odom());
     let bev_tap = bus.tap(&keys.bev());
+    let log_taps = if verbose {
+        vec![
+            bus.tap(&keys.plan()),
+            bus.tap(&keys.goal()),
+            bus.tap(&keys.actuation_status()),
+            bus.tap(&keys.cmd_vel()),
+            bus.tap(&keys.odom()),
+        ]
+    } else {
+        Vec::new()
+    };
     let mut status = None;
     let mut trace = Trace {
         trajectory: Vec::new(),
@@ -141,6 +160,11 @@ pub fn run_lockstep(params: &Params, episode: &Episode, planner: &str) -> Result
         for input in bus.drain_tap(odom_tap) {
             if let Msg::Odometry(o) = input.stamped.msg {
                 trace.trajectory.push(o.pose);
+            }
+        }
+        for &tap in &log_taps {
+            for input in bus.drain_tap(tap) {
+                eprintln!("tick {:>5} {:<22} {:?}", input.stamped.tick, input.key.rsplit('/').take(2).collect::<Vec<_>>().join("<"), input.stamped.msg);
             }
         }
         if let Some(input) = bus.drain_tap(bev_tap).pop() {
@@ -303,7 +327,7 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
     let episode = load_episode(args, &params)?;
     let (outcome, trace) = match args.executor {
         Executor::Lockstep => {
-            let (o, t) = run_lockstep(&params, &episode, &args.planner)?;
+            let (o, t) = run_lockstep(&params, &episode, &args.planner, args.verbose)?;
             (o, Some(t))
         }
         Executor::Zenoh => (run_zenoh(args, &params, &episode)?, None),
@@ -311,7 +335,7 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
     if let Some(path) = &args.render {
         let trace = match trace {
             Some(t) => t,
-            None => run_lockstep(&params, &episode, &args.planner)?.1,
+            None => run_lockstep(&params, &episode, &args.planner, false)?.1,
         };
         render(&episode, &trace, path)?;
     }

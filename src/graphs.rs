@@ -3,7 +3,12 @@
 //! graph, so each knows who feeds whom.
 
 use anyhow::Result;
+use cmar_actuation::ActuationNode;
+use cmar_mapping::MappingNode;
 use cmar_msgs::Keys;
+use cmar_perception::PerceptionNode;
+use cmar_reasoning::{planner_by_name, PlannerNode};
+use cmar_sim::{Episode, SimNode};
 use cmar_node::diag::{Pace, Pulse, Relay, Sink};
 use cmar_node::{Node, Params};
 
@@ -11,6 +16,8 @@ use cmar_node::{Node, Params};
 pub enum GraphKind {
     /// Diagnostic pipeline: pulse -> relay -> sink -> (echo) pulse.
     Diag,
+    /// The robot: headless sim bridge, perception, mapping, reasoning, actuation.
+    Robot,
 }
 
 /// Options of the diagnostic graph.
@@ -41,6 +48,31 @@ pub fn diag_nodes(keys: &Keys, args: &DiagArgs) -> Vec<Box<dyn Node>> {
     ]
 }
 
+/// The robot graph in rank order. The bridge comes first (it owns the clock), then the
+/// nodes in the order data flows through them within a tick.
+pub fn robot_nodes(
+    keys: &Keys,
+    params: &Params,
+    episode: Option<Episode>,
+    planner: &str,
+) -> Result<Vec<Box<dyn Node>>> {
+    let sim = match episode {
+        Some(ep) => SimNode::with_episode(params.clone(), ep)?,
+        None => SimNode::new(params.clone())?,
+    };
+    Ok(vec![
+        Box::new(sim),
+        Box::new(PerceptionNode::new(keys, params)),
+        Box::new(MappingNode::new(keys, params)),
+        Box::new(PlannerNode::new(
+            keys.clone(),
+            params,
+            planner_by_name(planner, params)?,
+        )),
+        Box::new(ActuationNode::new(keys.clone(), params)),
+    ])
+}
+
 pub fn build(
     kind: GraphKind,
     params: &Params,
@@ -49,6 +81,7 @@ pub fn build(
     let keys = Keys::new(&params.robot.id)?;
     let nodes = match kind {
         GraphKind::Diag => diag_nodes(&keys, diag),
+        GraphKind::Robot => robot_nodes(&keys, params, None, "greedy")?,
     };
     Ok((keys, nodes))
 }

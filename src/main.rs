@@ -3,7 +3,9 @@
 
 mod bench_transport;
 mod deploy;
+mod episode;
 mod graphs;
+mod scene_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -43,6 +45,11 @@ enum Command {
     Peer(deploy::PeerArgs),
     /// Run every node of a graph, each in its own zenoh session, plus an in-process router.
     Up(deploy::UpArgs),
+    /// Run one object-search episode through the whole robot graph.
+    Episode(episode::EpisodeArgs),
+    /// Scene files.
+    #[command(subcommand)]
+    Scene(scene_cmd::SceneCommand),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -67,6 +74,8 @@ fn main() -> ExitCode {
         Command::Router { net } => deploy::router(&net),
         Command::Peer(args) => deploy::peer(&args),
         Command::Up(args) => deploy::up(&args),
+        Command::Episode(args) => episode::run(&args),
+        Command::Scene(cmd) => scene_cmd::run(&cmd),
         Command::Bench(BenchCommand::Transport(args)) => bench_transport::run(&args),
     };
     match result {

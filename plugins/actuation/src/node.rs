@@ -43,8 +43,8 @@ impl Default for Tuning {
     fn default() -> Self {
         Self {
             gains: Gains::default(),
-            replan_period: 2.0,
-            stall_replan: 4.0,
+            replan_period: 0.5,
+            stall_replan: 1.0,
             stall_fail: 12.0,
             progress: 0.1,
             min_tolerance: 0.05,
@@ -66,6 +66,9 @@ struct Drive {
     planned: u64,
     best: f64,
     progress: u64,
+    /// Odometer reading at the last progress: a base that pushes against an obstacle
+    /// drives nowhere, whatever a replanned path's length says.
+    odometer_mark: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -248,6 +251,7 @@ impl ActuationNode {
             reach,
             planned: tick,
             best: f64::INFINITY,
+            odometer_mark: self.odometer,
             progress: tick,
         };
         let (job, end) = match goal.kind {
@@ -367,9 +371,13 @@ impl ActuationNode {
             let c = b.centre();
             return DriveStep::Face([c[0], c[1]]);
         }
-        if self.control.remaining < drive.best - self.tuning.progress {
+        // Progress: the remaining path shrank, and the base really moved. Replanning
+        // resets `best`, so the shrinking alone would be fooled by every new path.
+        let moved = self.odometer - drive.odometer_mark >= self.tuning.progress;
+        if moved && self.control.remaining < drive.best - self.tuning.progress {
             drive.best = self.control.remaining;
             drive.progress = tick;
+            drive.odometer_mark = self.odometer;
         }
         let stalled = tick.saturating_sub(drive.progress);
         if stalled >= self.ticks(self.tuning.stall_fail) {

@@ -385,6 +385,11 @@ pub struct GroundTruth {
     /// Shortest collision-free path from the start to the nearest target (metres).
     pub shortest_path: Option<f64>,
     pub collisions: u32,
+    /// Scene object ids the robot opened during the episode.
+    pub opened: Vec<String>,
+    /// The episode has ended (the planner reported a terminal task status, the bridge
+    /// was stopped, or the tick limit passed): these figures are final.
+    pub finished: bool,
 }
 
 /// Opaque bytes on a diagnostic key (benchmarks, tests).

@@ -370,7 +370,8 @@ impl Shell {
                     .graph
                     .index_of(&node)
                     .is_some_and(|i| self.graph.upstreams(self.me).iter().any(|u| u.node == i));
-                if upstream && was == Some(true) && !present {
+                let stopping = self.stop.load(Ordering::SeqCst);
+                if upstream && was == Some(true) && !present && !stopping {
                     warn!(node = %self.name, upstream = %node, "upstream lost its liveliness");
                 } else if upstream && present && was == Some(false) {
                     info!(node = %self.name, upstream = %node, "upstream is back");

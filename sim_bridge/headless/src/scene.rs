@@ -282,7 +282,6 @@ impl Scene {
 
     /// Semantic checks serde cannot express; the error names the JSON path of the fault.
     pub fn validate(&self) -> Result<(), SpecError> {
-        let bad = SpecError::invalid;
         if self.name.trim().is_empty() {
             return Err(bad("name", "must not be empty"));
         }
@@ -329,7 +328,10 @@ impl Scene {
                 return Err(bad(format!("{path}.to"), "must differ from `from`"));
             }
             if !positive(w.thickness) {
-                return Err(bad(format!("{path}.thickness"), "must be a positive number"));
+                return Err(bad(
+                    format!("{path}.thickness"),
+                    "must be a positive number",
+                ));
             }
             if !positive(w.height) {
                 return Err(bad(format!("{path}.height"), "must be a positive number"));
@@ -355,7 +357,10 @@ impl Scene {
                 }
             }
             if d.rooms[0] == d.rooms[1] {
-                return Err(bad(format!("{path}.rooms"), "must name two different rooms"));
+                return Err(bad(
+                    format!("{path}.rooms"),
+                    "must name two different rooms",
+                ));
             }
             if !d.openable && !d.open {
                 return Err(bad(
@@ -379,10 +384,7 @@ impl Scene {
                     None => break,
                 }
                 if at == i {
-                    return Err(bad(
-                        format!("objects[{i}].parent"),
-                        "parents form a cycle",
-                    ));
+                    return Err(bad(format!("objects[{i}].parent"), "parents form a cycle"));
                 }
             }
         }
@@ -395,7 +397,6 @@ impl Scene {
         o: &'a Object,
         ids: &mut BTreeMap<&'a str, String>,
     ) -> Result<(), SpecError> {
-        let bad = SpecError::invalid;
         let path = format!("objects[{i}]");
         check_id(ids, &o.id, &path)?;
         if o.category.trim().is_empty() {
@@ -440,7 +441,10 @@ impl Scene {
                     ));
                 };
                 if pi == i {
-                    return Err(bad(format!("{path}.parent"), "an object cannot hold itself"));
+                    return Err(bad(
+                        format!("{path}.parent"),
+                        "an object cannot hold itself",
+                    ));
                 }
                 let parent = &self.objects[pi];
                 if parent.kind == ObjectKind::Movable {
@@ -462,7 +466,6 @@ fn check_placement(
     rel: Placement,
     path: &str,
 ) -> Result<(), SpecError> {
-    let bad = SpecError::invalid;
     let tol = PLACEMENT_TOLERANCE;
     let local = parent.footprint().to_local([o.position[0], o.position[1]]);
     let in_footprint = local[0].abs() <= 0.5 * parent.size[0] + tol
@@ -478,7 +481,8 @@ fn check_placement(
                     ),
                 ));
             }
-            let z_ok = o.position[2] >= parent.bottom() - tol && o.position[2] <= parent.top() + tol;
+            let z_ok =
+                o.position[2] >= parent.bottom() - tol && o.position[2] <= parent.top() + tol;
             if !(in_footprint && z_ok) {
                 return Err(bad(
                     format!("{path}.position"),
@@ -508,7 +512,10 @@ fn check_id<'a>(
     path: &str,
 ) -> Result<(), SpecError> {
     if id.trim().is_empty() {
-        return Err(SpecError::invalid(format!("{path}.id"), "must not be empty"));
+        return Err(SpecError::invalid(
+            format!("{path}.id"),
+            "must not be empty",
+        ));
     }
     if let Some(first) = ids.insert(id, path.to_string()) {
         return Err(SpecError::invalid(
@@ -517,6 +524,10 @@ fn check_id<'a>(
         ));
     }
     Ok(())
+}
+
+fn bad(path: impl Into<String>, reason: impl Into<String>) -> SpecError {
+    SpecError::invalid(path, reason)
 }
 
 fn finite(p: &[f64; 2]) -> bool {

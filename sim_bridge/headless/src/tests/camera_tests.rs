@@ -1,0 +1,149 @@
+use cmar_msgs::Pose2;
+use cmar_node::Params;
+
+use super::box_room;
+use crate::camera::{seen_instances, Camera, Geometry};
+use crate::structure::Entity;
+use crate::world::World;
+
+fn world_with(objects: &str, start: Pose2) -> World {
+    let p = Params::default();
+    World::new(box_room(objects), start, &p.fetch, &p.sim)
+}
+
+const BLOCK: &str = r#"[{"id": "block", "category": "block", "position": [3.5, 2.0, 1.2],
+    "size": [1.0, 2.0, 2.4], "kind": "fixture"}]"#;
+
+#[test]
+fn depth_of_a_box_straight_ahead_is_exact() {
+    let world = world_with(BLOCK, Pose2::new(1.0, 2.0, 0.0));
+    let geo = Geometry::build(&world);
+    let block = world.ids().id(Entity::Object(0));
+    let mut params = Params::default().camera;
+    params.tilt_deg = 0.0;
+    let cam = Camera::new(&params);
+    let f = cam.render(&geo, world.pose(), 0, 0.0);
+    assert!(f.check_shape().is_ok());
+    let (w, h) = (params.width as usize, params.height as usize);
+    let centre = (h / 2) * w + w / 2;
+    // The block's front face is 2 m ahead: an untilted camera sees it at depth 2 everywhere.
+    assert!(
+        (f.depth[centre] - 2.0).abs() < 0.01,
+        "depth {}",
+        f.depth[centre]
+    );
+    assert_eq!(f.segmentation[centre], block);
+    assert!(f
+        .labels
+        .iter()
+        .any(|l| l.instance == block && l.category == "block"));
+
+    // Tilted down: depth along the optical axis follows the pinhole geometry.
+    let tilted = Camera::new(&Params::default().camera);
+    let f = tilted.render(&geo, world.pose(), 1, 0.0);
+    let th = Params::default().camera.tilt_deg.to_radians();
+    let k = f.intrinsics;
+    let (u, v) = (w / 2, h / 2);
+    let dy = (v as f64 + 0.5 - k.cy) / k.fy;
+    let expected = 2.0 / (th.cos() - dy * th.sin());
+    let got = f.depth[v * w + u] as f64;
+    assert!(
+        (got - expected).abs() < 0.01,
+        "depth {got}, expected {expected}"
+    );
+    assert_eq!(f.segmentation[v * w + u], block);
+    // The bottom rows see the floor in front of the block.
+    let floor = world.ids().id(Entity::Floor);
+    assert_eq!(f.segmentation[(h - 1) * w + w / 2], floor);
+}
+
+#[test]
+fn camera_pose_is_the_optical_frame() {
+    let cam = Camera::new(&Params::default().camera);
+    let pose = cam.pose(Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2));
+    let [x, y, z, w] = pose.rotation;
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let forward = q * nalgebra::Vector3::z();
+    // Facing +y (yaw 90°), tilted down: optical z points along +y and below the horizon.
+    assert!(forward.y > 0.9 && forward.z < -0.3, "{forward:?}");
+    let right = q * nalgebra::Vector3::x();
+    assert!(right.x > 0.99, "{right:?}");
+    assert!((pose.translation[2] - Params::default().camera.height_m).abs() < 1e-12);
+}
+
+const CABINET: &str = r#"[
+    {"id": "cab", "category": "cabinet", "position": [2.0, 2.0, 0.4], "yaw": 3.14159265,
+     "size": [0.5, 0.8, 0.8], "kind": "container", "articulation": "revolute"},
+    {"id": "pot", "category": "pot", "position": [2.0, 2.0, 0.2], "size": [0.2, 0.3, 0.2],
+     "kind": "movable", "parent": "cab", "relation": "inside"}
+]"#;
+
+#[test]
+fn contents_of_a_closed_container_show_only_once_open() {
+    let mut world = world_with(CABINET, Pose2::new(1.0, 2.0, 0.0));
+    let cam = Camera::new(&Params::default().camera);
+    let cab = world.ids().id(Entity::Object(0));
+    let pot = world.ids().id(Entity::Object(1));
+    let f = cam.render(&Geometry::build(&world), world.pose(), 0, 0.0);
+    assert!(f.segmentation.contains(&cab));
+    assert!(
+        !f.segmentation.contains(&pot),
+        "the pot shows through a closed door"
+    );
+    let label = f
+        .labels
+        .iter()
+        .find(|l| l.instance == cab)
+        .expect("cabinet labelled");
+    assert!(label.openable && !label.open);
+
+    assert!(world.open(cab).is_ok());
+    let f = cam.render(&Geometry::build(&world), world.pose(), 1, 0.0);
+    let pixels = f.segmentation.iter().filter(|&&i| i == pot).count();
+    assert!(pixels > 50, "only {pixels} pot pixels once open");
+    let label = f
+        .labels
+        .iter()
+        .find(|l| l.instance == cab)
+        .expect("cabinet labelled");
+    assert!(label.open);
+    assert!(seen_instances(&f, 50, 5.0).contains(&pot));
+}
+
+#[test]
+fn renders_the_fixture_fast_enough() {
+    let Ok(scene) = crate::fixture_house() else {
+        panic!("fixture invalid")
+    };
+    let p = Params::default();
+    let world = World::new(scene, Pose2::new(2.0, 2.5, 0.3), &p.fetch, &p.sim);
+    let geo = Geometry::build(&world);
+    let cam = Camera::new(&p.camera);
+    let n = 40;
+    let t0 = std::time::Instant::now();
+    let mut hits = 0;
+    for i in 0..n {
+        let yaw = i as f64 * std::f64::consts::TAU / n as f64;
+        let f = cam.render(&geo, Pose2::new(2.0, 2.5, yaw), i as u64, 0.0);
+        hits += f.segmentation.iter().filter(|&&s| s != 0).count();
+    }
+    let per_frame = t0.elapsed().as_secs_f64() / n as f64;
+    if let Ok(out) = std::env::var("CMAR_SIM_FRAME") {
+        // A look into the kitchen, for eyeballing the camera.
+        let f = cam.render(&geo, Pose2::new(2.0, 2.5, std::f64::consts::PI), 0, 0.0);
+        let img = image::RgbImage::from_raw(f.intrinsics.width, f.intrinsics.height, f.rgb)
+            .expect("rgb has width * height pixels");
+        img.save(&out).expect("write the frame");
+    }
+    eprintln!(
+        "render: {:.3} ms per {}x{} frame",
+        per_frame * 1e3,
+        p.camera.width,
+        p.camera.height
+    );
+    assert!(hits > 0);
+    // Only an optimised build says anything about speed (the target is < 5 ms).
+    if !cfg!(debug_assertions) {
+        assert!(per_frame < 0.02, "{:.1} ms per frame", per_frame * 1e3);
+    }
+}
