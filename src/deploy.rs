@@ -48,17 +48,19 @@ pub struct PeerArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct UpArgs {
-    #[arg(long, value_enum, default_value = "diag")]
+    /// `robot` runs one search episode with every node in its own session (the episode
+    /// options below); `diag` runs the diagnostic pulse pipeline.
+    #[arg(long, value_enum, default_value = "robot")]
     pub graph: GraphKind,
     #[arg(long, value_enum, default_value = "simulated")]
     pub clock: ClockArg,
-    /// Give up after this many seconds.
+    /// Give up after this many seconds (diag).
     #[arg(long, default_value_t = 120.0)]
     pub timeout: f64,
     #[command(flatten)]
-    pub net: NetArgs,
-    #[command(flatten)]
     pub diag: DiagArgs,
+    #[command(flatten)]
+    pub episode: crate::episode::EpisodeArgs,
 }
 
 /// A flag set by SIGINT or SIGTERM.
@@ -156,15 +158,19 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
 }
 
 pub fn up(args: &UpArgs) -> Result<()> {
-    let params = load_params(&args.net.params)?;
+    if args.graph == GraphKind::Robot {
+        return crate::episode::run_with(&args.episode, crate::episode::Executor::Zenoh);
+    }
+    let net = &args.episode.net;
+    let params = load_params(&net.params)?;
     let stop = shutdown_flag()?;
-    let _router = open_router(&args.net)?;
+    let _router = open_router(net)?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
     let graph = Arc::new(Graph::new(
         nodes.iter().map(|n| n.spec()).collect(),
         &keys.sim_all(),
     )?);
-    let observer = Observer::open(edge_config(&args.net)?, keys.clone(), "console")?;
+    let observer = Observer::open(edge_config(net)?, keys.clone(), "console")?;
     let (_sub, relayed) = observer.subscribe(&keys.diag("relay")?)?;
     let options = RunOptions {
         clock: args.clock.into(),
@@ -177,7 +183,7 @@ pub fn up(args: &UpArgs) -> Result<()> {
             node,
             graph.clone(),
             keys.clone(),
-            peer_config(&args.net)?,
+            peer_config(net)?,
             options.clone(),
             stop.clone(),
         )?);

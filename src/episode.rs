@@ -72,6 +72,8 @@ pub struct Outcome {
     pub wall_s: f64,
     pub failure: Option<String>,
     pub shortest_path: Option<f64>,
+    /// Scene ids of what the robot opened.
+    pub opened: Vec<String>,
 }
 
 /// Success needs the planner's done() *and* a target seen by the bridge's rule.
@@ -97,6 +99,7 @@ pub fn outcome(status: &TaskStatus, gt: &GroundTruth, wall_s: f64) -> Outcome {
         wall_s,
         failure,
         shortest_path: gt.shortest_path,
+        opened: gt.opened.clone(),
     }
 }
 
@@ -104,6 +107,7 @@ pub fn outcome(status: &TaskStatus, gt: &GroundTruth, wall_s: f64) -> Outcome {
 pub struct Trace {
     pub trajectory: Vec<Pose2>,
     pub bev: Option<Arc<cmar_msgs::BevMap>>,
+    pub opened: Vec<String>,
 }
 
 fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
@@ -149,6 +153,7 @@ pub fn run_lockstep(
     let mut trace = Trace {
         trajectory: Vec::new(),
         bev: None,
+        opened: Vec::new(),
     };
     loop {
         let step = bus.step();
@@ -164,7 +169,12 @@ pub fn run_lockstep(
         }
         for &tap in &log_taps {
             for input in bus.drain_tap(tap) {
-                eprintln!("tick {:>5} {:<22} {:?}", input.stamped.tick, input.key.rsplit('/').take(2).collect::<Vec<_>>().join("<"), input.stamped.msg);
+                eprintln!(
+                    "tick {:>5} {:<22} {:?}",
+                    input.stamped.tick,
+                    input.key.rsplit('/').take(2).collect::<Vec<_>>().join("<"),
+                    input.stamped.msg
+                );
             }
         }
         if let Some(input) = bus.drain_tap(bev_tap).pop() {
@@ -184,7 +194,11 @@ pub fn run_lockstep(
         other => bail!("ground truth answered with {}", other.schema()),
     };
     let status = status.ok_or_else(|| anyhow!("the planner never reported a task status"))?;
-    Ok((outcome(&status, &gt, started.elapsed().as_secs_f64()), trace))
+    trace.opened = gt.opened.clone();
+    Ok((
+        outcome(&status, &gt, started.elapsed().as_secs_f64()),
+        trace,
+    ))
 }
 
 /// Runs an episode over zenoh: an in-process router, every node in its own session, and
@@ -199,7 +213,10 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     let _router = crate::deploy::open_router(&net)?;
     let keys = Keys::new(&params.robot.id)?;
     let nodes = graphs::robot_nodes(&keys, params, None, &args.planner)?;
-    let graph = Arc::new(Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?);
+    let graph = Arc::new(Graph::new(
+        nodes.iter().map(|n| n.spec()).collect(),
+        &keys.sim_all(),
+    )?);
     let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
     let stop = Arc::new(AtomicBool::new(false));
     let mut handles = Vec::new();
@@ -222,7 +239,9 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
 }
 
 fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 fn supervise(
@@ -285,7 +304,11 @@ fn supervise(
     loop {
         let gt = ground_truth(&observer, keys)?;
         if gt.finished || Instant::now() > deadline {
-            let _ = observer.query(&keys.sim_control(), Some(Msg::SimControl(SimControl::Stop)), Duration::from_secs(5));
+            let _ = observer.query(
+                &keys.sim_control(),
+                Some(Msg::SimControl(SimControl::Stop)),
+                Duration::from_secs(5),
+            );
             return Ok(outcome(&status, &gt, started.elapsed().as_secs_f64()));
         }
         std::thread::sleep(Duration::from_millis(10));
@@ -303,7 +326,10 @@ fn ground_truth(observer: &Observer, keys: &Keys) -> Result<GroundTruth> {
 fn liveliness_losses(
     observer: &Observer,
     keys: &Keys,
-) -> Result<(zenoh::pubsub::Subscriber<()>, std::sync::mpsc::Receiver<String>)> {
+) -> Result<(
+    zenoh::pubsub::Subscriber<()>,
+    std::sync::mpsc::Receiver<String>,
+)> {
     let (tx, rx) = std::sync::mpsc::channel();
     let k = keys.clone();
     let sub = observer
@@ -323,9 +349,13 @@ fn liveliness_losses(
 }
 
 pub fn run(args: &EpisodeArgs) -> Result<()> {
+    run_with(args, args.executor)
+}
+
+pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     let params = crate::deploy::load_params(&args.net.params)?;
     let episode = load_episode(args, &params)?;
-    let (outcome, trace) = match args.executor {
+    let (outcome, trace) = match executor {
         Executor::Lockstep => {
             let (o, t) = run_lockstep(&params, &episode, &args.planner, args.verbose)?;
             (o, Some(t))
@@ -344,7 +374,12 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
     } else {
         println!(
             "{} target {:?} from ({:.2}, {:.2}) with {} over {:?}",
-            episode.scene.name, episode.target, episode.start.x, episode.start.y, args.planner, args.executor
+            episode.scene.name,
+            episode.target,
+            episode.start.x,
+            episode.start.y,
+            args.planner,
+            executor
         );
         println!(
             "success {}  SPL {:.3}  OI {}  DT {:.2} m  steps {}  ticks {}  wall {:.2} s{}",
@@ -355,7 +390,11 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
             outcome.steps,
             outcome.ticks,
             outcome.wall_s,
-            outcome.failure.as_ref().map(|f| format!("  ({f})")).unwrap_or_default()
+            outcome
+                .failure
+                .as_ref()
+                .map(|f| format!("  ({f})"))
+                .unwrap_or_default()
         );
     }
     Ok(())
@@ -369,8 +408,14 @@ fn render(episode: &Episode, trace: &Trace, path: &PathBuf) -> Result<()> {
         .filter(|o| o.category == episode.target)
         .map(|o| o.id.clone())
         .collect();
-    let opened: Vec<String> = Vec::new();
-    let img = cmar_sim::render_topdown(&episode.scene, &trace.trajectory, &opened, &targets, trace.bev.as_deref());
-    img.save(path).with_context(|| format!("writing {}", path.display()))?;
+    let img = cmar_sim::render_topdown(
+        &episode.scene,
+        &trace.trajectory,
+        &trace.opened,
+        &targets,
+        trace.bev.as_deref(),
+    );
+    img.save(path)
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

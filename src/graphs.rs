@@ -6,11 +6,11 @@ use anyhow::Result;
 use cmar_actuation::ActuationNode;
 use cmar_mapping::MappingNode;
 use cmar_msgs::Keys;
+use cmar_node::diag::{Pace, Pulse, Relay, Sink};
+use cmar_node::{Node, Params};
 use cmar_perception::PerceptionNode;
 use cmar_reasoning::{planner_by_name, PlannerNode};
 use cmar_sim::{Episode, SimNode};
-use cmar_node::diag::{Pace, Pulse, Relay, Sink};
-use cmar_node::{Node, Params};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GraphKind {
