@@ -33,8 +33,11 @@ impl From<ClockArg> for Clock {
 
 #[derive(clap::Args, Debug)]
 pub struct PeerArgs {
-    /// The node to run.
+    /// The node to run, or `llm-gateway` (the edge peer serving `cmar/llm/<name>/chat`).
     pub node: String,
+    /// Gateway name of `llm-gateway` (default: commonsense.gateway_name).
+    #[arg(long)]
+    pub name: Option<String>,
     /// The graph the node belongs to.
     #[arg(long, value_enum, default_value = "diag")]
     pub graph: GraphKind,
@@ -61,6 +64,8 @@ pub struct UpArgs {
     pub diag: DiagArgs,
     #[command(flatten)]
     pub episode: crate::episode::EpisodeArgs,
+    #[command(flatten)]
+    pub bridge: crate::bridge_cmd::BridgeArgs,
 }
 
 /// A flag set by SIGINT or SIGTERM.
@@ -126,6 +131,9 @@ pub fn router(net: &NetArgs) -> Result<()> {
 }
 
 pub fn peer(args: &PeerArgs) -> Result<()> {
+    if args.node == "llm-gateway" {
+        return crate::llm_gateway::serve(&args.net, args.name.as_deref());
+    }
     let params = load_params(&args.net.params)?;
     let stop = shutdown_flag()?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
@@ -158,6 +166,9 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
 }
 
 pub fn up(args: &UpArgs) -> Result<()> {
+    if args.bridge.bridge == crate::bridge_cmd::BridgeKind::Pybullet {
+        return crate::bridge_cmd::run(&args.episode, &args.bridge);
+    }
     if args.graph == GraphKind::Robot {
         return crate::episode::run_with(&args.episode, crate::episode::Executor::Zenoh);
     }

@@ -74,6 +74,28 @@ pub struct Outcome {
     pub shortest_path: Option<f64>,
     /// Scene ids of what the robot opened.
     pub opened: Vec<String>,
+    pub reasoner_calls: u32,
+    pub tokens: u64,
+}
+
+impl Outcome {
+    /// The one-line human form: `success … SPL … OI … DT … (failure)`.
+    pub fn line(&self) -> String {
+        format!(
+            "success {}  SPL {:.3}  OI {}  DT {:.2} m  steps {}  ticks {}  wall {:.2} s{}",
+            self.success,
+            self.spl,
+            self.oi,
+            self.dt,
+            self.steps,
+            self.ticks,
+            self.wall_s,
+            self.failure
+                .as_ref()
+                .map(|f| format!("  ({f})"))
+                .unwrap_or_default()
+        )
+    }
 }
 
 /// Success needs the planner's done() *and* a target seen by the bridge's rule.
@@ -100,6 +122,8 @@ pub fn outcome(status: &TaskStatus, gt: &GroundTruth, wall_s: f64) -> Outcome {
         failure,
         shortest_path: gt.shortest_path,
         opened: gt.opened.clone(),
+        reasoner_calls: status.reasoner_calls,
+        tokens: status.tokens,
     }
 }
 
@@ -110,7 +134,7 @@ pub struct Trace {
     pub opened: Vec<String>,
 }
 
-fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
+pub(crate) fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
     match &args.episode {
         Some(path) => Ok(Episode::load(path)?),
         None => {
@@ -238,13 +262,13 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     result
 }
 
-fn free_port() -> Result<u16> {
+pub(crate) fn free_port() -> Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port())
 }
 
-fn supervise(
+pub(crate) fn supervise(
     net: &crate::NetArgs,
     keys: &Keys,
     names: &[String],
@@ -381,21 +405,7 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
             args.planner,
             executor
         );
-        println!(
-            "success {}  SPL {:.3}  OI {}  DT {:.2} m  steps {}  ticks {}  wall {:.2} s{}",
-            outcome.success,
-            outcome.spl,
-            outcome.oi,
-            outcome.dt,
-            outcome.steps,
-            outcome.ticks,
-            outcome.wall_s,
-            outcome
-                .failure
-                .as_ref()
-                .map(|f| format!("  ({f})"))
-                .unwrap_or_default()
-        );
+        println!("{}", outcome.line());
     }
     Ok(())
 }

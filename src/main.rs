@@ -1,10 +1,17 @@
 //! `cmar`: the command line of the cmar robot runtime. Wiring only: every capability
 //! lives in a library crate (runtime/, plugins/, sim_bridge/).
 
+mod bench;
+mod bench_map;
 mod bench_transport;
+mod bridge_cmd;
+mod commonsense_cmd;
 mod deploy;
 mod episode;
+mod eval_cmd;
 mod graphs;
+mod houses;
+mod llm_gateway;
 mod scene_cmd;
 
 use std::path::PathBuf;
@@ -50,6 +57,12 @@ enum Command {
     /// Scene files.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Episode files: seeded IOS / NTS / TR suites.
+    #[command(subcommand)]
+    Episodes(scene_cmd::EpisodesCommand),
+    /// The paper's evaluation tables on scene files.
+    #[command(subcommand)]
+    Eval(eval_cmd::EvalCommand),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -57,8 +70,19 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Table III: interactive object search, every method on the same seeded episodes.
+    Ios(bench::BenchArgs),
+    /// Table IV: search for a new object in a known house, per memory level.
+    Nts(bench::BenchArgs),
+    /// Table V: re-find a relocated object, per memory level.
+    Tr(bench::BenchArgs),
     /// Zenoh transport: latency and throughput of raw zenoh and of the cmar executor.
     Transport(bench_transport::TransportArgs),
+    /// Mapping: one frame's BEV update, Voronoi rebuild, rooms and frontiers, against the
+    /// Python reference.
+    Map(bench_map::MapBenchArgs),
+    /// Commonsense: embedding latency and receptacle ranking accuracy.
+    Commonsense(commonsense_cmd::CommonsenseArgs),
 }
 
 fn main() -> ExitCode {
@@ -76,7 +100,14 @@ fn main() -> ExitCode {
         Command::Up(args) => deploy::up(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scene(cmd) => scene_cmd::run(&cmd),
+        Command::Episodes(cmd) => scene_cmd::run_episodes(&cmd),
+        Command::Eval(cmd) => eval_cmd::run(&cmd),
         Command::Bench(BenchCommand::Transport(args)) => bench_transport::run(&args),
+        Command::Bench(BenchCommand::Ios(args)) => bench::run(cmar_sim::Task::Ios, &args),
+        Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),
+        Command::Bench(BenchCommand::Tr(args)) => bench::run(cmar_sim::Task::Tr, &args),
+        Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
+        Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -79,8 +79,20 @@ fn seed(bev: &Bev, robot: [f64; 2]) -> Option<usize> {
     best.map(|b| b.1)
 }
 
-/// The frontiers reachable from `robot`, numbered in row-major order of their first cell.
+/// The frontiers reachable from `robot`, numbered in row-major order of their first cell,
+/// all `Within` and in no room (use [`extract_with`] to label them).
 pub fn extract(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Frontier> {
+    extract_with(bev, robot, s, |_, _| (FrontierKind::Within, None))
+}
+
+/// As [`extract`], with each cluster's kind and room from `label(cells, medoid)` (cells:
+/// grid indices, sorted).
+pub fn extract_with(
+    bev: &Bev,
+    robot: [f64; 2],
+    s: &mut FrontierScratch,
+    mut label: impl FnMut(&[u32], usize) -> (FrontierKind, Option<u32>),
+) -> Vec<Frontier> {
     let geom = *bev.geometry();
     s.reset(geom.len());
     let Some(start) = seed(bev, robot) else {
@@ -145,13 +157,13 @@ pub fn extract(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Front
         }
         s.cluster.sort_unstable();
         let medoid = medoid(&geom, &s.cluster);
+        let (kind, room) = label(&s.cluster, medoid);
         frontiers.push(Frontier {
             id: frontiers.len() as u32,
             centre: geom.centre_of(geom.cell_at(medoid)),
             cells: s.cluster.len() as u32,
-            // Deciding LEADING_OUT needs the room footprints of the Voronoi stage.
-            kind: FrontierKind::Within,
-            room: None,
+            kind,
+            room,
         });
     }
     for &i in &s.cells {

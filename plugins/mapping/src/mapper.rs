@@ -1,6 +1,15 @@
 //! The mapping core: the BEV map, the object boxes perception reported, the robot pose,
 //! and the queries over them (frontiers, topology, paths). Pure and synchronous; the
 //! node shell only routes messages to it.
+//!
+//! The Voronoi graph, rooms and object nodes are rebuilt lazily: when a topology is
+//! asked for, the map or the objects changed since the last rebuild, and at least
+//! `map.graph_every_frames` frames were integrated since (or there is none yet).
+//! Frontiers are extracted fresh every time and labelled with the last rebuild. Why:
+//! a rebuild costs a few milliseconds and the episode benchmark integrates a frame every
+//! 0.25 m or 10°; the planner only reads the topology when it decides, so with the
+//! default 4 the graph is at most about 1 m of motion old while the per-frame cost is a
+//! quarter of a rebuild.
 
 use std::collections::BTreeMap;
 
@@ -13,8 +22,14 @@ use cmar_perception::CameraModel;
 
 use crate::bev::{Bev, BevConfig, FrameStats};
 use crate::error::MapError;
-use crate::frontier::{extract, FrontierScratch};
+use crate::frontier::{extract_with, FrontierScratch};
 use crate::planner::{Goal, Planner};
+use crate::rooms::RoomSegmentation;
+use crate::topology::{ObjectPlace, Topology};
+use crate::voronoi::GraphScratch;
+
+/// Category of the objects whose centres are the doors of the room segmentation.
+pub const DOOR_CATEGORY: &str = "door";
 
 /// Side of the square map (metres). The grid is fixed so that no update ever moves or
 /// re-allocates it; centred on the first pose, 40 m covers a start anywhere in the
@@ -28,6 +43,9 @@ pub struct MapConfig {
     pub robot_radius: f64,
     /// How close the base must get to an object's box to act on it.
     pub reach: f64,
+    pub segmentation: RoomSegmentation,
+    /// Rebuild the graph at most once per this many integrated frames (at least 1).
+    pub graph_every_frames: u32,
 }
 
 impl MapConfig {
@@ -43,8 +61,16 @@ impl MapConfig {
             },
             robot_radius: params.fetch.radius,
             reach: params.fetch.reach,
+            segmentation: params.map.segmentation,
+            graph_every_frames: params.map.graph_every_frames.max(1),
         }
     }
+}
+
+/// Centre of a box's footprint.
+fn xy(b: &Aabb3) -> [f64; 2] {
+    let c = b.centre();
+    [c[0], c[1]]
 }
 
 pub struct Mapper {
@@ -54,7 +80,15 @@ pub struct Mapper {
     planner: Planner,
     scratch: FrontierScratch,
     objects: BTreeMap<u32, Aabb3>,
+    /// Category and last viewpoint of each object.
+    meta: BTreeMap<u32, (String, [f64; 2])>,
     robot: Option<Pose2>,
+    topo: Option<Topology>,
+    /// (map revision, object revision) the topology was built for.
+    topo_revision: Option<(u64, u64)>,
+    objects_revision: u64,
+    frames_since_topo: u32,
+    graph_scratch: GraphScratch,
 }
 
 impl Mapper {
@@ -65,7 +99,13 @@ impl Mapper {
             planner: Planner::new(cfg.bev.resolution),
             scratch: FrontierScratch::default(),
             objects: BTreeMap::new(),
+            meta: BTreeMap::new(),
             robot: None,
+            topo: None,
+            topo_revision: None,
+            objects_revision: 0,
+            frames_since_topo: 0,
+            graph_scratch: GraphScratch::default(),
         }
     }
 
@@ -98,7 +138,16 @@ impl Mapper {
     pub fn observe_objects(&mut self, obs: &ObjectObservations) {
         for o in &obs.objects {
             if !o.bbox.is_empty() && o.bbox.min.iter().chain(&o.bbox.max).all(|v| v.is_finite()) {
-                self.objects.insert(o.instance, o.bbox);
+                if self.objects.insert(o.instance, o.bbox) != Some(o.bbox) {
+                    self.objects_revision += 1;
+                }
+                let viewpoint = if obs.robot.x.is_finite() && obs.robot.y.is_finite() {
+                    obs.robot.xy()
+                } else {
+                    xy(&o.bbox)
+                };
+                self.meta
+                    .insert(o.instance, (o.category.clone(), viewpoint));
             }
         }
     }
@@ -118,6 +167,7 @@ impl Mapper {
             .map_err(|reason| MapError::Camera { seq, reason })?;
         let p = cam.position();
         let (robot, radius) = (self.robot, self.cfg.robot_radius);
+        self.frames_since_topo = self.frames_since_topo.saturating_add(1);
         let bev = self.bev_or_create([p[0], p[1]]);
         let stats = bev.integrate(frame, &cam);
         // The frame cannot have seen an obstacle where the robot stands.
@@ -127,7 +177,64 @@ impl Mapper {
         Ok(stats)
     }
 
-    /// Frontiers reachable from the robot (from the map centre before any pose).
+    /// Centres of the door objects perception reported.
+    pub fn doors(&self) -> Vec<[f64; 2]> {
+        self.meta
+            .iter()
+            .filter(|(_, (category, _))| category == DOOR_CATEGORY)
+            .filter_map(|(id, _)| self.objects.get(id).map(|b| xy(b)))
+            .collect()
+    }
+
+    /// The objects as the topology places them (doors included: MoMa-LLM makes closed
+    /// doors objects of their room).
+    pub fn object_places(&self) -> Vec<ObjectPlace> {
+        self.objects
+            .iter()
+            .map(|(&instance, b)| ObjectPlace {
+                instance,
+                centre: xy(b),
+                viewpoint: self.meta.get(&instance).map_or(xy(b), |m| m.1),
+            })
+            .collect()
+    }
+
+    /// Rebuilds the graph, rooms and object nodes now, whatever the schedule.
+    pub fn rebuild_topology(&mut self) -> Option<&Topology> {
+        let places = self.object_places();
+        let doors = self.doors();
+        let bev = self.bev.as_ref()?;
+        self.topo = Some(Topology::build(
+            bev,
+            &places,
+            &doors,
+            self.cfg.segmentation,
+            &mut self.graph_scratch,
+        ));
+        self.topo_revision = Some((bev.revision(), self.objects_revision));
+        self.frames_since_topo = 0;
+        self.topo.as_ref()
+    }
+
+    /// The last rebuilt topology, if any.
+    pub fn current_topology(&self) -> Option<&Topology> {
+        self.topo.as_ref()
+    }
+
+    /// Rebuilds when the schedule in the module doc says so.
+    fn refresh_topology(&mut self) {
+        let Some(bev) = &self.bev else { return };
+        let revision = (bev.revision(), self.objects_revision);
+        let due = self.topo.is_none()
+            || (self.topo_revision != Some(revision)
+                && self.frames_since_topo >= self.cfg.graph_every_frames);
+        if due {
+            self.rebuild_topology();
+        }
+    }
+
+    /// Frontiers reachable from the robot (from the map centre before any pose),
+    /// labelled with the last topology (all `Within`, no room, before the first).
     pub fn frontiers(&mut self) -> Vec<Frontier> {
         let Some(bev) = &self.bev else {
             return Vec::new();
@@ -139,18 +246,27 @@ impl Mapper {
                 g.centre_of(((g.width / 2) as i32, (g.height / 2) as i32))
             }
         };
-        extract(bev, from, &mut self.scratch)
+        let topo = self.topo.as_ref();
+        extract_with(bev, from, &mut self.scratch, |cells, medoid| match topo {
+            Some(t) => t.label_frontier(bev, cells, medoid),
+            None => (cmar_msgs::FrontierKind::Within, None),
+        })
     }
 
-    /// The topology message: frontiers and exploration progress (graph and rooms come
-    /// with the Voronoi stage).
+    /// The topology message: the graph, rooms and object nodes (rebuilt when due), the
+    /// fresh frontiers and exploration progress.
     pub fn topology(&mut self, stamp: f64) -> MapTopology {
+        self.refresh_topology();
         let frontiers = self.frontiers();
-        MapTopology {
-            stamp,
-            frontiers,
-            explored_fraction: self.bev.as_ref().map_or(0.0, |b| b.explored_fraction()),
-            ..MapTopology::default()
+        let explored = self.bev.as_ref().map_or(0.0, |b| b.explored_fraction());
+        match &self.topo {
+            Some(t) => t.to_msg(stamp, frontiers, explored),
+            None => MapTopology {
+                stamp,
+                frontiers,
+                explored_fraction: explored,
+                ..MapTopology::default()
+            },
         }
     }
 

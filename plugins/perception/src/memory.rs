@@ -17,6 +17,8 @@ pub struct Instance {
     pub open: bool,
     /// Sticky: once seen by the paper's rule, always seen.
     pub seen: bool,
+    /// Observed live in this episode (not only remembered from an earlier visit).
+    pub live: bool,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -56,6 +58,7 @@ impl ObjectMemory {
             openable: false,
             open: false,
             seen: false,
+            live: false,
         });
         if inst.category != category {
             inst.category = category.to_string();

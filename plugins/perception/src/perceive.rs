@@ -2,7 +2,8 @@
 //! the instances it showed out, with the instance memory updated. Pure and synchronous.
 
 use cmar_msgs::{
-    Aabb3, CameraFrame, ContainerView, InstanceLabel, ObjectObservations, ObservedObject, Pose2,
+    is_memory_stamp, Aabb3, CameraFrame, ContainerView, InstanceLabel, ObjectObservations,
+    ObservedObject, Pose2,
 };
 use cmar_node::params::CameraParams;
 
@@ -108,17 +109,25 @@ impl Perception {
             }
         }
 
+        let memory = is_memory_stamp(frame.stamp);
         let mut objects = Vec::new();
         for (label, tally) in labels.iter().zip(&tallies) {
             if tally.pixels == 0 {
                 continue;
             }
             let inst = self.memory.entry(label.instance, &label.category);
-            inst.bbox = inst.bbox.union(&tally.bbox);
+            inst.bbox = if !memory && !inst.live {
+                // The first live look replaces what memory said: the object may have
+                // moved since.
+                tally.bbox
+            } else {
+                inst.bbox.union(&tally.bbox)
+            };
+            inst.live |= !memory;
             inst.max_pixels = inst.max_pixels.max(tally.pixels);
             inst.openable = label.openable;
             inst.open = label.open;
-            inst.seen |= tally.near >= self.rule.min_pixels;
+            inst.seen |= !memory && tally.near >= self.rule.min_pixels;
             objects.extend(self.memory.observed(label.instance, tally.pixels));
         }
         Ok(ObjectObservations {
@@ -133,6 +142,7 @@ impl Perception {
     /// container's open state is what the view says. The observations list the shown
     /// objects, then the container itself when it is remembered.
     pub fn observe_view(&mut self, view: &ContainerView, robot: Pose2) -> ObjectObservations {
+        let memory = is_memory_stamp(view.stamp);
         let mut objects: Vec<ObservedObject> = Vec::new();
         let mut shown: Vec<u32> = Vec::new();
         for viewed in &view.objects {
@@ -141,9 +151,14 @@ impl Perception {
             }
             let inst = self.memory.entry(viewed.instance, &viewed.category);
             if valid_box(&viewed.bbox) {
-                inst.bbox = inst.bbox.union(&viewed.bbox);
+                inst.bbox = if !memory && !inst.live {
+                    viewed.bbox
+                } else {
+                    inst.bbox.union(&viewed.bbox)
+                };
             }
-            inst.seen = true;
+            inst.live |= !memory;
+            inst.seen |= !memory;
             shown.push(viewed.instance);
         }
         shown.sort_unstable();
@@ -151,7 +166,10 @@ impl Perception {
         // A view has no pixels: report 0 rather than invent a count.
         objects.extend(shown.iter().filter_map(|&id| self.memory.observed(id, 0)));
         if let Some(container) = self.memory.get_mut(view.container) {
-            container.open = view.opened;
+            // A remembered view says what is inside, not whether it is open now.
+            if !memory {
+                container.open = view.opened;
+            }
             objects.extend(self.memory.observed(view.container, 0));
         }
         ObjectObservations {

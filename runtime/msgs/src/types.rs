@@ -46,6 +46,16 @@ pub struct InstanceLabel {
     pub open: bool,
 }
 
+/// The stamp of sensor data from an earlier visit (the prior of an NTS / TR episode):
+/// anything stamped below zero is memory. Perception learns the house from it but never
+/// counts what it shows as seen in this episode.
+pub const MEMORY_STAMP: f64 = -1.0;
+
+/// Whether a stamp marks memory rather than a live observation.
+pub fn is_memory_stamp(stamp: f64) -> bool {
+    stamp < 0.0
+}
+
 /// One head-camera frame: RGB, metric depth, instance segmentation, all row-major.
 ///
 /// `depth` is in metres along the optical axis, 0 where nothing was hit;

@@ -23,6 +23,33 @@ pub struct Params {
     pub map: MapParams,
     pub planner: PlannerParams,
     pub cmar: CmarParams,
+    pub commonsense: CommonsenseParams,
+    pub splits: SplitsParams,
+}
+
+/// `[splits]`: the benchmark's worlds, fixed so every run uses the same houses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SplitsParams {
+    /// Seeds of the procedural houses every weight and threshold is tuned on.
+    pub train: Vec<u64>,
+    /// Seeds of the procedural test houses (the paper: 7).
+    pub test: Vec<u64>,
+    /// ProcTHOR houses file (relative to the repository) and how many of its houses form
+    /// the `procthor` world.
+    pub procthor_file: String,
+    pub procthor_houses: usize,
+}
+
+impl Default for SplitsParams {
+    fn default() -> Self {
+        Self {
+            train: (1..=8).collect(),
+            test: (101..=107).collect(),
+            procthor_file: "data/procthor/houses-dev.jsonl.gz".into(),
+            procthor_houses: 20,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -85,6 +112,21 @@ pub struct MapParams {
     /// Points between these heights are obstacles (metres).
     pub obstacle_min_z: f64,
     pub obstacle_max_z: f64,
+    /// Room segmentation of the Voronoi graph: MoMa-LLM's door-based cut, or Hydra's
+    /// constriction-based one (the "MoMa-LLM w/ Hydra" baseline).
+    pub segmentation: RoomSegmentation,
+    /// The Voronoi graph and rooms are rebuilt at most once per this many integrated
+    /// frames (and whenever a topology is asked for after a change, see mapping).
+    pub graph_every_frames: u32,
+}
+
+/// How mapping splits its Voronoi graph into rooms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoomSegmentation {
+    #[default]
+    Doors,
+    Constriction,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,6 +151,99 @@ pub struct CmarParams {
     pub gamma: f64,
     /// A door-room with more containers than this is an open layout and is subdivided.
     pub open_layout_containers: usize,
+}
+
+/// `[commonsense]`: the reasoner behind every commonsense question (plugins/commonsense).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CommonsenseParams {
+    /// "embedded" (offline, default), "openai" (HTTP) or "gateway" (edge peer over zenoh).
+    pub backend: String,
+    /// MiniLM folder; empty: `$CMAR_CACHE/minilm`, else `.cache/minilm` of the repo.
+    pub model_dir: String,
+    /// Container affinity: weight of the human placement table against the embedding.
+    pub table_weight: f64,
+    /// A scene name matches a table receptacle by embedding from this cosine up.
+    pub receptacle_match_min: f64,
+    /// Objects missing from the table borrow the votes of this many nearest table objects ...
+    pub knn: usize,
+    /// ... weighted by softmax(cosine / knn_temperature).
+    pub knn_temperature: f64,
+    /// Noisy-or weights of the terms of P(target | candidate): carried/nearby objects,
+    pub context_weight: f64,
+    /// member containers of a room or area,
+    pub member_weight: f64,
+    /// the room prior of a room or frontier,
+    pub room_weight: f64,
+    /// an area's function label,
+    pub label_weight: f64,
+    /// an object candidate's co-occurrence with the target,
+    pub object_weight: f64,
+    /// and the prior of a frontier into an unknown room.
+    pub unknown_prior: f64,
+    /// Containers of one function closer than this (metres) form one area.
+    pub area_link_m: f64,
+    /// Area partition: weight of the carried objects against the container name.
+    pub carried_weight: f64,
+    /// Room labels: softmax temperature of the confidence.
+    pub room_temperature: f64,
+    /// An object satisfies an instruction from this cosine up.
+    pub satisfy_threshold: f64,
+    /// OpenAI-compatible endpoint (base URL up to `/v1`), model and sampling.
+    pub llm_base_url: String,
+    pub llm_model: String,
+    /// Environment variable holding the API key (the key itself is never logged).
+    pub llm_api_key_env: String,
+    pub llm_timeout_s: f64,
+    /// Retries of 429/5xx/timeouts, with exponential backoff from `llm_backoff_ms`.
+    pub llm_retries: u32,
+    pub llm_backoff_ms: u64,
+    /// Re-asks of an invalid answer (with the error as feedback) before falling back.
+    pub llm_reask: u32,
+    pub llm_temperature: f64,
+    pub llm_max_tokens: u32,
+    /// Record/replay cache of LLM calls: "off", "record", "replay" or "auto".
+    pub replay: String,
+    pub replay_dir: String,
+    /// Edge gateway `cmar/llm/<gateway_name>/chat` and the robot's deadline for an answer.
+    pub gateway_name: String,
+    pub gateway_deadline_ms: u64,
+}
+
+impl Default for CommonsenseParams {
+    fn default() -> Self {
+        Self {
+            backend: "embedded".into(),
+            model_dir: String::new(),
+            table_weight: 0.7,
+            receptacle_match_min: 0.6,
+            knn: 5,
+            knn_temperature: 0.05,
+            context_weight: 0.3,
+            member_weight: 0.5,
+            room_weight: 0.6,
+            label_weight: 0.3,
+            object_weight: 0.5,
+            unknown_prior: 0.1,
+            area_link_m: 3.0,
+            carried_weight: 0.5,
+            room_temperature: 0.05,
+            satisfy_threshold: 0.3,
+            llm_base_url: "http://127.0.0.1:8000/v1".into(),
+            llm_model: "deepseek-chat".into(),
+            llm_api_key_env: "CMAR_LLM_API_KEY".into(),
+            llm_timeout_s: 30.0,
+            llm_retries: 3,
+            llm_backoff_ms: 500,
+            llm_reask: 2,
+            llm_temperature: 0.0,
+            llm_max_tokens: 1024,
+            replay: "off".into(),
+            replay_dir: ".cache/llm-replay".into(),
+            gateway_name: "deepseek".into(),
+            gateway_deadline_ms: 8000,
+        }
+    }
 }
 
 impl Default for RobotParams {
@@ -163,6 +298,8 @@ impl Default for MapParams {
             inflation: 0.10,
             obstacle_min_z: 0.05,
             obstacle_max_z: 1.2,
+            segmentation: RoomSegmentation::Doors,
+            graph_every_frames: 4,
         }
     }
 }
@@ -256,7 +393,54 @@ impl Params {
         if self.planner.step_limit == 0 {
             return Err("planner.step_limit: must be at least 1".into());
         }
+        self.validate_commonsense()?;
         cmar_msgs::Keys::new(&self.robot.id).map_err(|e| format!("robot.id: {e}"))?;
+        Ok(())
+    }
+}
+
+impl Params {
+    fn validate_commonsense(&self) -> Result<(), String> {
+        let c = &self.commonsense;
+        if !["embedded", "openai", "gateway"].contains(&c.backend.as_str()) {
+            return Err(format!(
+                "commonsense.backend: must be embedded, openai or gateway, got {:?}",
+                c.backend
+            ));
+        }
+        if !["off", "record", "replay", "auto"].contains(&c.replay.as_str()) {
+            return Err(format!(
+                "commonsense.replay: must be off, record, replay or auto, got {:?}",
+                c.replay
+            ));
+        }
+        for (field, v) in [
+            ("commonsense.table_weight", c.table_weight),
+            ("commonsense.context_weight", c.context_weight),
+            ("commonsense.member_weight", c.member_weight),
+            ("commonsense.room_weight", c.room_weight),
+            ("commonsense.label_weight", c.label_weight),
+            ("commonsense.object_weight", c.object_weight),
+            ("commonsense.unknown_prior", c.unknown_prior),
+            ("commonsense.carried_weight", c.carried_weight),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{field}: must lie in [0, 1], got {v}"));
+            }
+        }
+        for (field, v) in [
+            ("commonsense.knn_temperature", c.knn_temperature),
+            ("commonsense.room_temperature", c.room_temperature),
+            ("commonsense.area_link_m", c.area_link_m),
+            ("commonsense.llm_timeout_s", c.llm_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{field}: must be a positive number, got {v}"));
+            }
+        }
+        if c.knn == 0 {
+            return Err("commonsense.knn: must be at least 1".into());
+        }
         Ok(())
     }
 }
@@ -270,6 +454,23 @@ mod tests {
         let p = Params::from_toml("", "cmar.toml").unwrap();
         assert_eq!(p.cmar.sigma, 5.0);
         assert_eq!((p.cmar.alpha, p.cmar.beta, p.cmar.gamma), (0.4, 0.4, 0.2));
+    }
+
+    #[test]
+    fn commonsense_section_parses_and_is_checked() {
+        let p =
+            Params::from_toml("[commonsense]\nbackend = \"openai\"\nknn = 3\n", "x.toml").unwrap();
+        assert_eq!(
+            (p.commonsense.backend.as_str(), p.commonsense.knn),
+            ("openai", 3)
+        );
+        assert_eq!(p.commonsense.table_weight, 0.7);
+        let e = Params::from_toml("[commonsense]\nbackend = \"oracle\"\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("commonsense.backend"), "{e}");
+        let e = Params::from_toml("[commonsense]\nreplay = \"maybe\"\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("commonsense.replay"), "{e}");
+        let e = Params::from_toml("[commonsense]\ntable_weight = 2.0\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("commonsense.table_weight"), "{e}");
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod config;
 pub mod executor;
 pub mod observer;
 pub mod scheduler;
+pub mod service;
 pub mod wire;
 
 pub use config::{load_zenoh_config, ZenohConfigError};

@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::geom2::{point_in_polygon, Rect2};
+use crate::prior::Prior;
 use crate::scene::{parse_json, Scene, SpecError};
 use crate::structure::Structure;
 use crate::world::static_obstacles;
@@ -52,6 +53,38 @@ pub struct Episode {
     pub target: String,
     pub seed: u64,
     pub task: Task,
+    /// NTS / TR: how much of the containers' contents the prior holds (1 none, 2 half, 3 all).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level: Option<u8>,
+    /// NTS / TR: the robot's memory before the change, delivered at tick 0 as sensor data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<Prior>,
+    /// What changed (for reports; the robot never sees it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change: Option<Change>,
+    /// Ground-truth shortest path at generation time (metres), for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shortest_path: Option<f64>,
+}
+
+/// The change an NTS / TR episode makes to the house its prior shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Change {
+    /// The target instance that appeared (NTS) or moved (TR).
+    pub object: String,
+    /// Its receptacle and room before (TR) — `None` for an object that appeared.
+    pub from_parent: Option<String>,
+    pub from_room: Option<String>,
+    pub to_parent: Option<String>,
+    pub to_room: Option<String>,
+}
+
+impl Change {
+    /// A relocation that stayed in its room.
+    pub fn same_room(&self) -> bool {
+        self.from_room.is_some() && self.from_room == self.to_room
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -78,6 +111,14 @@ impl Episode {
                 "target",
                 format!("no object of category \"{}\" in the scene", ep.target),
             ));
+        }
+        if let Some(level) = ep.level {
+            if !(1..=3).contains(&level) {
+                return Err(SpecError::invalid("level", "must be 1, 2 or 3"));
+            }
+        }
+        if let Some(prior) = &ep.prior {
+            prior.scene_before(&ep.scene)?;
         }
         Ok(ep)
     }
@@ -156,7 +197,7 @@ impl Episode {
         for _ in 0..START_ATTEMPTS {
             let r = rooms[rng.gen_range(0..rooms.len())];
             let poly = &scene.rooms[r].polygon;
-            let (lo, hi) = poly_bounds(poly);
+            let (lo, hi) = crate::geom2::polygon_bounds(poly);
             let p = [rng.gen_range(lo[0]..hi[0]), rng.gen_range(lo[1]..hi[1])];
             let yaw = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
             // The start must also be free of the doors as they are (closed ones block).
@@ -178,6 +219,10 @@ impl Episode {
                     target: target.to_string(),
                     seed,
                     task: Task::Ios,
+                    level: None,
+                    prior: None,
+                    change: None,
+                    shortest_path: None,
                 });
             }
         }
@@ -190,18 +235,6 @@ impl Episode {
     }
 }
 
-fn poly_bounds(poly: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
-    let mut lo = [f64::MAX; 2];
-    let mut hi = [f64::MIN; 2];
-    for p in poly {
-        for i in 0..2 {
-            lo[i] = lo[i].min(p[i]);
-            hi[i] = hi[i].max(p[i]);
-        }
-    }
-    (lo, hi)
-}
-
 /// The footprint-inflated traversability grid with every door open.
 #[derive(Debug, Clone)]
 pub struct NavGrid {
@@ -212,7 +245,8 @@ pub struct NavGrid {
     radius: f64,
 }
 
-type CellIx = (usize, usize);
+/// A grid cell: `(column, row)`.
+pub type CellIx = (usize, usize);
 
 impl NavGrid {
     pub fn new(scene: &Scene, radius: f64) -> Self {
@@ -307,8 +341,43 @@ impl NavGrid {
         out
     }
 
+    /// Grid size in cells: `(width, height)`.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Free cells connected to the free cell nearest `p` (row-major marks), `None` if
+    /// there is no free cell near `p`.
+    pub fn flood_from(&self, p: [f64; 2]) -> Option<Vec<bool>> {
+        let start = self.free_cell_near(p)?;
+        Some(self.reaching(|c| c == start))
+    }
+
+    /// Whether a marked cell lies within `dist` of `rect` (a reachable spot to stand at).
+    pub fn marked_within(&self, marks: &[bool], rect: &Rect2, dist: f64) -> bool {
+        let (a, b) = rect.bounds();
+        let (x0, y0) = self.clamped_cell([a[0] - dist, a[1] - dist]);
+        let (x1, y1) = self.clamped_cell([b[0] + dist, b[1] + dist]);
+        (y0..=y1).any(|y| {
+            (x0..=x1)
+                .any(|x| marks[y * self.width + x] && rect.distance(self.centre((x, y))) <= dist)
+        })
+    }
+
+    /// Whether a marked cell's centre lies inside `polygon`.
+    pub fn marked_inside(&self, marks: &[bool], polygon: &[[f64; 2]]) -> bool {
+        let (lo, hi) = crate::geom2::polygon_bounds(polygon);
+        let (x0, y0) = self.clamped_cell(lo);
+        let (x1, y1) = self.clamped_cell(hi);
+        (y0..=y1).any(|y| {
+            (x0..=x1).any(|x| {
+                marks[y * self.width + x] && point_in_polygon(self.centre((x, y)), polygon)
+            })
+        })
+    }
+
     /// Cells from which some cell satisfying `goal` can be reached (flood fill).
-    fn reaching(&self, goal: impl Fn(CellIx) -> bool) -> Vec<bool> {
+    pub(crate) fn reaching(&self, goal: impl Fn(CellIx) -> bool) -> Vec<bool> {
         let mut mark = vec![false; self.free.len()];
         let mut queue = std::collections::VecDeque::new();
         for y in 0..self.height {
@@ -332,7 +401,7 @@ impl NavGrid {
     }
 
     /// A free cell at or near `p` (the start may fall just off a free cell's centre).
-    fn free_cell_near(&self, p: [f64; 2]) -> Option<CellIx> {
+    pub fn free_cell_near(&self, p: [f64; 2]) -> Option<CellIx> {
         let c = self.cell(p)?;
         if self.is_free(c) {
             return Some(c);

@@ -5,16 +5,23 @@
 
 pub mod camera;
 pub mod episode;
+pub mod font;
+pub mod gen;
 pub mod geom2;
 pub mod node;
+pub mod placement;
+pub mod prior;
+pub mod procthor;
 pub mod raycast;
 pub mod render;
 pub mod scene;
+pub mod show;
 pub mod structure;
+pub mod suites;
 pub mod world;
 
 pub use camera::{seen_instances, Camera, Geometry};
-pub use episode::{shortest_path, Episode, EpisodeError, NavGrid, Task};
+pub use episode::{shortest_path, Change, Episode, EpisodeError, NavGrid, Task};
 pub use node::{SimError, SimNode, NODE_NAME};
 pub use render::render_topdown;
 pub use scene::{Articulation, Door, Object, ObjectKind, Placement, Room, Scene, SpecError, Wall};

@@ -17,9 +17,11 @@ use tracing::debug;
 use crate::camera::{seen_instances, Camera, Geometry};
 use crate::episode::{shortest_path, Episode};
 use crate::geom2::wrap_angle;
+use crate::prior::{self, Prior};
 use crate::scene::{ObjectKind, Placement, SpecError};
 use crate::structure::Entity;
 use crate::world::World;
+use cmar_msgs::MEMORY_STAMP;
 
 /// The bridge's node name.
 pub const NODE_NAME: &str = "sim";
@@ -58,6 +60,8 @@ struct Run {
     /// Ground truth frozen when the planner reported the end of the task, so that metrics
     /// do not depend on how long a supervisor takes to stop the bridge.
     frozen: Option<GroundTruth>,
+    /// NTS / TR: the world before the change and the prior block, delivered at tick 0.
+    prior: Option<(Prior, World)>,
 }
 
 pub struct SimNode {
@@ -100,6 +104,13 @@ impl SimNode {
             });
         }
         let shortest_path = shortest_path(world.scene(), start, &episode.target, &p.fetch);
+        let prior = match &episode.prior {
+            Some(block) => Some((
+                block.clone(),
+                block.world_before(world.scene(), &p.fetch, &p.sim)?,
+            )),
+            None => None,
+        };
         self.run = Some(Run {
             task_request,
             target: episode.target,
@@ -115,6 +126,7 @@ impl SimNode {
             shown: BTreeMap::new(),
             finished: false,
             frozen: None,
+            prior,
         });
         Ok(())
     }
@@ -343,6 +355,22 @@ impl Node for SimNode {
                 self.keys.task_request(),
                 Msg::TaskRequest(run.task_request.clone()),
             );
+        }
+        if k == 0 {
+            // The prior, as the robot's earlier visit would have left it: frames of the
+            // house as it was and the contents of the containers it knows. Not "seen"
+            // for the metrics: that was before this episode.
+            if let Some((block, before)) = run.prior.take() {
+                let (frames, prior_views) =
+                    prior::deliver(&before, &block, &self.camera, run.frame_seq, MEMORY_STAMP);
+                run.frame_seq += frames.len() as u64;
+                for f in frames {
+                    ctx.publish(self.keys.head_camera_frame(), Msg::CameraFrame(Arc::new(f)));
+                }
+                for v in prior_views {
+                    ctx.publish(self.keys.container_view(), Msg::ContainerView(v));
+                }
+            }
         }
         let c = &params.camera;
         let due = match run.last_frame {

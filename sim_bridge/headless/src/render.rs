@@ -10,9 +10,9 @@ use crate::scene::{ObjectKind, Scene};
 use crate::structure::{Entity, Structure};
 
 /// Pixels per metre.
-const SCALE: f64 = 40.0;
+pub const SCALE: f64 = 40.0;
 /// Blank border around the house (metres).
-const MARGIN: f64 = 0.5;
+pub const MARGIN: f64 = 0.5;
 
 struct Canvas {
     img: RgbImage,

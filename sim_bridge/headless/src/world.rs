@@ -58,6 +58,8 @@ pub struct World {
     interactions: u32,
     collisions: u32,
     seen: BTreeSet<usize>,
+    /// Objects not in the world at all (an episode's prior: before a new object came).
+    absent: Vec<bool>,
 }
 
 /// Footprints that block the base, whatever is open: walls, frames, low furniture.
@@ -75,6 +77,7 @@ impl World {
     pub fn new(scene: Scene, start: Pose2, fetch: &FetchParams, sim: &SimParams) -> Self {
         let structure = Structure::new(&scene);
         let obstacles = static_obstacles(&scene, &structure);
+        let n_objects = scene.objects.len();
         Self {
             ids: InstanceIds::new(&scene),
             object_open: scene.objects.iter().map(|o| o.open).collect(),
@@ -91,6 +94,7 @@ impl World {
             interactions: 0,
             collisions: 0,
             seen: BTreeSet::new(),
+            absent: vec![false; n_objects],
         }
     }
 
@@ -286,13 +290,26 @@ impl World {
         wrap_angle(dy.atan2(dx) - self.pose.yaw).abs() <= facing_rad
     }
 
-    /// Whether a movable is hidden from the camera: inside a closed container.
+    /// Takes object `i` out of the world (or puts it back): the camera and container
+    /// views no longer show it. Used for the world as it was before a new object came.
+    pub fn set_absent(&mut self, i: usize, absent: bool) {
+        if let Some(a) = self.absent.get_mut(i) {
+            *a = absent;
+        }
+    }
+
+    pub fn is_absent(&self, i: usize) -> bool {
+        self.absent.get(i).copied().unwrap_or(false)
+    }
+
+    /// Whether a movable is hidden from the camera: inside a closed container, or absent.
     pub fn is_hidden(&self, i: usize) -> bool {
-        self.scene.objects[i].relation == Some(Placement::Inside)
-            && self
-                .scene
-                .parent_of(i)
-                .is_some_and(|p| !self.object_open[p])
+        self.is_absent(i)
+            || (self.scene.objects[i].relation == Some(Placement::Inside)
+                && self
+                    .scene
+                    .parent_of(i)
+                    .is_some_and(|p| !self.object_open[p]))
     }
 
     pub fn mark_seen(&mut self, i: usize) {

@@ -3,9 +3,13 @@
 
 mod camera_tests;
 mod episode_tests;
+mod gen_tests;
+mod independence_tests;
 mod node_tests;
+mod procthor_tests;
 mod render_tests;
 mod scene_tests;
+mod suite_tests;
 mod world_tests;
 
 use crate::scene::Scene;

@@ -38,6 +38,10 @@ fn hallway_episode() -> Episode {
         target: "mug".into(),
         seed: 0,
         task: Task::Ios,
+        level: None,
+        prior: None,
+        change: None,
+        shortest_path: None,
     }
 }
 

@@ -1,0 +1,154 @@
+//! Morphological thinning of a binary grid to a one-pixel-wide, 8-connected skeleton:
+//! Guo & Hall's two-subiteration parallel algorithm (CACM 32(3), 1989) with the lookup
+//! tables of scikit-image's `skimage.morphology.thin` (BSD-3-Clause, © the scikit-image
+//! team), so the Python reference gets the very same skeleton. Unlike the reference,
+//! which correlates the whole image twice per iteration, each subiteration here only
+//! re-examines the current border: pixels that were candidates and the neighbours of
+//! deleted ones, which is what keeps a rebuild within a few milliseconds.
+
+/// Neighbourhood codes whose centre pixel the first subiteration deletes (G1 ∧ G2 ∧ G3).
+const G123: [u8; 37] = [
+    14, 20, 22, 28, 30, 52, 54, 56, 60, 62, 80, 84, 86, 88, 92, 94, 112, 116, 118, 120, 124, 126,
+    193, 208, 209, 212, 216, 217, 220, 224, 225, 240, 241, 244, 248, 249, 252,
+];
+/// ... and the second (G1 ∧ G2 ∧ G3').
+const G123P: [u8; 37] = [
+    5, 7, 13, 14, 15, 28, 29, 30, 31, 65, 67, 69, 71, 77, 79, 97, 99, 101, 103, 131, 133, 135, 141,
+    143, 157, 159, 193, 195, 197, 199, 205, 207, 224, 225, 227, 229, 231,
+];
+
+fn table(codes: &[u8]) -> [bool; 256] {
+    let mut t = [false; 256];
+    for &c in codes {
+        t[c as usize] = true;
+    }
+    t
+}
+
+/// Reusable buffers.
+#[derive(Debug, Clone, Default)]
+pub struct ThinScratch {
+    img: Vec<u8>,
+    mark: Vec<bool>,
+    cand: Vec<u32>,
+    del: Vec<u32>,
+}
+
+/// Thins `mask` (row-major `w * h`, true = foreground) in place. Cells beyond the grid
+/// are background, as with scikit-image's `mode='constant'`.
+pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
+    let luts = [table(&G123), table(&G123P)];
+    let pw = w + 2;
+    s.img.clear();
+    s.img.resize(pw * (h + 2), 0);
+    s.mark.clear();
+    s.mark.resize(pw * (h + 2), false);
+    s.cand.clear();
+    for r in 0..h {
+        for c in 0..w {
+            if mask[r * w + c] {
+                s.img[(r + 1) * pw + c + 1] = 1;
+            }
+        }
+    }
+    // Bit k of a code is the neighbour at offset OFF[k], as skimage's correlation mask
+    // [[8, 4, 2], [16, 0, 1], [32, 64, 128]] (rows are y).
+    let pwi = pw as isize;
+    let off: [isize; 8] = [1, 1 - pwi, -pwi, -1 - pwi, -1, pwi - 1, pwi, pwi + 1];
+    let code = |img: &[u8], p: usize| -> usize {
+        let mut n = 0usize;
+        for (k, o) in off.iter().enumerate() {
+            n |= (img[(p as isize + o) as usize] as usize) << k;
+        }
+        n
+    };
+    for r in 1..=h {
+        for c in 1..=w {
+            let p = r * pw + c;
+            if s.img[p] == 1 && code(&s.img, p) != 255 {
+                s.mark[p] = true;
+                s.cand.push(p as u32);
+            }
+        }
+    }
+    loop {
+        let mut changed = false;
+        for lut in &luts {
+            s.del.clear();
+            for &p in &s.cand {
+                if lut[code(&s.img, p as usize)] {
+                    s.del.push(p);
+                }
+            }
+            if s.del.is_empty() {
+                continue;
+            }
+            changed = true;
+            for &p in &s.del {
+                s.img[p as usize] = 0;
+            }
+            for &p in &s.del {
+                s.mark[p as usize] = false;
+                for o in off {
+                    let q = (p as isize + o) as usize;
+                    if s.img[q] == 1 && !s.mark[q] {
+                        s.mark[q] = true;
+                        s.cand.push(q as u32);
+                    }
+                }
+            }
+            let img = &s.img;
+            s.cand.retain(|&p| img[p as usize] == 1);
+        }
+        if !changed {
+            break;
+        }
+    }
+    for r in 0..h {
+        for c in 0..w {
+            mask[r * w + c] = s.img[(r + 1) * pw + c + 1] == 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The docstring example of `skimage.morphology.thin`.
+    #[test]
+    fn reproduces_scikit_image_example() {
+        let rows = [
+            "0100000", "0011100", "0011100", "0011100", "0011100", "0011100", "0000000",
+        ];
+        let want = [
+            "0100000", "0010000", "0001000", "0001000", "0001000", "0000000", "0000000",
+        ];
+        let mut m: Vec<bool> = rows
+            .iter()
+            .flat_map(|r| r.bytes().map(|b| b == b'1'))
+            .collect();
+        thin(&mut m, 7, 7, &mut ThinScratch::default());
+        let got: Vec<String> = m
+            .chunks(7)
+            .map(|r| r.iter().map(|&b| if b { '1' } else { '0' }).collect())
+            .collect();
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn a_bar_thins_to_a_connected_line() {
+        let (w, h) = (40, 9);
+        let mut m: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (c, r) = (i % w, i / w);
+                (2..38).contains(&c) && (2..7).contains(&r)
+            })
+            .collect();
+        thin(&mut m, w, h, &mut ThinScratch::default());
+        let rows: Vec<usize> = (0..h).filter(|r| (0..w).any(|c| m[r * w + c])).collect();
+        assert_eq!(rows, vec![4], "one line through the middle of the bar");
+        let n = m.iter().filter(|&&b| b).count();
+        assert!(n >= 30, "long enough: {n}");
+    }
+}

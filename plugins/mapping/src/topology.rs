@@ -1,0 +1,342 @@
+//! The navigation topology derived from one map state: the Voronoi graph, its rooms,
+//! the graph node of every object, and the room footprints that decide whether a
+//! frontier leads out of its room. Built at once by [`Topology::build`]; the mapper keeps
+//! it until the next rebuild and labels each frame's fresh frontiers with it.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use cmar_msgs::{Cell, Frontier, FrontierKind, GraphEdge, GraphNode, MapRoom, MapTopology};
+
+use crate::bev::Bev;
+use crate::rooms::{by_constriction, by_doors, distances, RoomSegmentation, Segmentation};
+use crate::voronoi::{build, Crop, GraphScratch, VoronoiGraph};
+
+/// MoMa-LLM: an object is attached to a node within this distance (metres) ...
+pub const OBJECT_NODE_RADIUS_M: f64 = 2.5;
+/// ... scored by graph distance from the viewpoint's node plus (object–node distance)^1.3.
+pub const OBJECT_DISTANCE_EXPONENT: f64 = 1.3;
+
+/// An object as the topology needs it: where it is, and where it was seen from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectPlace {
+    pub instance: u32,
+    pub centre: [f64; 2],
+    pub viewpoint: [f64; 2],
+}
+
+/// Unexplored regions of the crop (4-connected) and what bounds them: a region that
+/// reaches the crop's rim, or touches cells of more than one room, lies outside any one
+/// room's hole-filled footprint.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Footprints {
+    crop: Option<Crop>,
+    /// Region id of each unexplored crop cell, `u32::MAX` for explored cells.
+    region: Vec<u32>,
+    /// Per region: reaches the rim, and the rooms of the explored cells around it
+    /// (`u32::MAX` for cells in no room), sorted.
+    rim: Vec<bool>,
+    rooms: Vec<Vec<u32>>,
+}
+
+const UNLABELLED: u32 = u32::MAX;
+
+impl Footprints {
+    fn build(bev: &Bev, graph: &VoronoiGraph, seg: &Segmentation, crop: Option<Crop>) -> Self {
+        let Some(crop) = crop else {
+            return Self::default();
+        };
+        let geom = *bev.geometry();
+        let (w, h) = (crop.w as i32, crop.h as i32);
+        let n = crop.w * crop.h;
+        let cell = |i: usize| bev.cell(geom.index(crop.grid_cell(i)));
+        // Explored cells take the room of the nearest node (breadth-first, 8-connected).
+        let mut room = vec![UNLABELLED; n];
+        let mut seen = vec![false; n];
+        let mut queue = VecDeque::new();
+        for (k, node) in graph.nodes.iter().enumerate() {
+            let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
+            let i = (r * w + c) as usize;
+            if let Some(rm) = seg.room_of[k] {
+                if !seen[i] {
+                    seen[i] = true;
+                    room[i] = rm;
+                    queue.push_back(i);
+                }
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            let (c, r) = ((i % crop.w) as i32, (i / crop.w) as i32);
+            for (dc, dr) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (-1, 1),
+                (1, -1),
+                (-1, -1),
+            ] {
+                let (x, y) = (c + dc, r + dr);
+                if x < 0 || y < 0 || x >= w || y >= h {
+                    continue;
+                }
+                let j = (y * w + x) as usize;
+                if !seen[j] && cell(j) != Cell::Unexplored {
+                    seen[j] = true;
+                    room[j] = room[i];
+                    // Occupied cells are labelled but do not pass the label on: a wall
+                    // belongs to the room that reached it first, not to both sides.
+                    if cell(j) == Cell::Free {
+                        queue.push_back(j);
+                    }
+                }
+            }
+        }
+        // Unexplored regions.
+        let mut fp = Self {
+            crop: Some(crop),
+            region: vec![UNLABELLED; n],
+            rim: Vec::new(),
+            rooms: Vec::new(),
+        };
+        let mut stack = Vec::new();
+        for s in 0..n {
+            if fp.region[s] != UNLABELLED || cell(s) != Cell::Unexplored {
+                continue;
+            }
+            let id = fp.rim.len() as u32;
+            let (mut rim, mut rooms) = (false, Vec::new());
+            fp.region[s] = id;
+            stack.push(s);
+            while let Some(i) = stack.pop() {
+                let (c, r) = ((i % crop.w) as i32, (i / crop.w) as i32);
+                for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let (x, y) = (c + dc, r + dr);
+                    if x < 0 || y < 0 || x >= w || y >= h {
+                        rim = true;
+                        continue;
+                    }
+                    let j = (y * w + x) as usize;
+                    if cell(j) == Cell::Unexplored {
+                        if fp.region[j] == UNLABELLED {
+                            fp.region[j] = id;
+                            stack.push(j);
+                        }
+                    } else {
+                        rooms.push(room[j]);
+                    }
+                }
+            }
+            rooms.sort_unstable();
+            rooms.dedup();
+            fp.rim.push(rim);
+            fp.rooms.push(rooms);
+        }
+        fp
+    }
+
+    /// Whether unexplored grid cell `index` lies outside the footprint of `room`.
+    fn leads_out(&self, bev: &Bev, index: usize, room: Option<u32>) -> bool {
+        let Some(crop) = self.crop else { return true };
+        let (c, r) = bev.geometry().cell_at(index);
+        let (x, y) = (c - crop.c0, r - crop.r0);
+        if x < 0 || y < 0 || x >= crop.w as i32 || y >= crop.h as i32 {
+            return true;
+        }
+        let id = self.region[y as usize * crop.w + x as usize];
+        if id == UNLABELLED {
+            // Explored now, unexplored before: not this frontier's concern.
+            return false;
+        }
+        let k = id as usize;
+        self.rim[k] || self.rooms[k].iter().any(|&rm| Some(rm) != room)
+    }
+}
+
+/// Everything mapping derives from the graph at one rebuild.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Topology {
+    pub graph: VoronoiGraph,
+    pub segmentation: Segmentation,
+    pub room_centres: Vec<[f64; 2]>,
+    /// (instance, node), by instance.
+    pub object_nodes: Vec<(u32, u32)>,
+    footprints: Footprints,
+}
+
+impl Topology {
+    /// The graph of `bev`, its rooms by `mode` (doors: centres of seen door objects), and
+    /// the node of each object.
+    pub fn build(
+        bev: &Bev,
+        objects: &[ObjectPlace],
+        doors: &[[f64; 2]],
+        mode: RoomSegmentation,
+        scratch: &mut GraphScratch,
+    ) -> Self {
+        let (graph, clearance) = build(bev, scratch);
+        let segmentation = match mode {
+            RoomSegmentation::Doors => by_doors(&graph, doors),
+            RoomSegmentation::Constriction => by_constriction(&graph),
+        };
+        let room_centres = centres(&graph, &segmentation);
+        let object_nodes = assign_objects(&graph, objects);
+        let footprints = Footprints::build(bev, &graph, &segmentation, clearance.crop);
+        Self {
+            graph,
+            segmentation,
+            room_centres,
+            object_nodes,
+            footprints,
+        }
+    }
+
+    /// The room of the node nearest to `p` among nodes in a room.
+    pub fn room_at(&self, p: [f64; 2]) -> Option<u32> {
+        let mut best: Option<(f64, u32)> = None;
+        for (n, r) in self.graph.nodes.iter().zip(&self.segmentation.room_of) {
+            if let Some(r) = r {
+                let d = (n.position[0] - p[0]).powi(2) + (n.position[1] - p[1]).powi(2);
+                if best.is_none_or(|b| d < b.0) {
+                    best = Some((d, *r));
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    /// Kind and room of a frontier cluster (grid cells, its medoid): its room is the
+    /// room nearest its medoid; it leads out when any unexplored 4-neighbour of its cells
+    /// lies outside that room's hole-filled footprint.
+    pub fn label_frontier(
+        &self,
+        bev: &Bev,
+        cells: &[u32],
+        medoid: usize,
+    ) -> (FrontierKind, Option<u32>) {
+        let geom = bev.geometry();
+        let room = self.room_at(geom.centre_of(geom.cell_at(medoid)));
+        let out = cells.iter().any(|&i| {
+            let (c, r) = geom.cell_at(i as usize);
+            [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(dc, dr)| {
+                geom.index_checked((c + dc, r + dr)).is_some_and(|j| {
+                    bev.cell(j) == Cell::Unexplored && self.footprints.leads_out(bev, j, room)
+                })
+            })
+        });
+        let kind = if out {
+            FrontierKind::LeadingOut
+        } else {
+            FrontierKind::Within
+        };
+        (kind, room)
+    }
+
+    /// The topology message.
+    pub fn to_msg(
+        &self,
+        stamp: f64,
+        frontiers: Vec<Frontier>,
+        explored_fraction: f64,
+    ) -> MapTopology {
+        let nodes = self
+            .graph
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| GraphNode {
+                id: i as u32,
+                position: n.position,
+                room: self.segmentation.room_of[i],
+            })
+            .collect();
+        let edges = self
+            .graph
+            .edges
+            .iter()
+            .map(|&(a, b, length)| GraphEdge { a, b, length })
+            .collect();
+        let mut members: Vec<Vec<u32>> = vec![Vec::new(); self.segmentation.rooms];
+        for (i, r) in self.segmentation.room_of.iter().enumerate() {
+            if let Some(r) = r {
+                members[*r as usize].push(i as u32);
+            }
+        }
+        let rooms = members
+            .into_iter()
+            .enumerate()
+            .map(|(id, nodes)| MapRoom {
+                id: id as u32,
+                centre: self.room_centres[id],
+                nodes,
+            })
+            .collect();
+        MapTopology {
+            stamp,
+            nodes,
+            edges,
+            rooms,
+            frontiers,
+            object_nodes: self.object_nodes.clone(),
+            explored_fraction,
+        }
+    }
+}
+
+/// Each room's centre: its node nearest to the mean of its nodes.
+fn centres(g: &VoronoiGraph, seg: &Segmentation) -> Vec<[f64; 2]> {
+    let mut sum = vec![[0.0f64; 3]; seg.rooms];
+    for (n, r) in g.nodes.iter().zip(&seg.room_of) {
+        if let Some(r) = r {
+            let s = &mut sum[*r as usize];
+            s[0] += n.position[0];
+            s[1] += n.position[1];
+            s[2] += 1.0;
+        }
+    }
+    let mut best = vec![(f64::INFINITY, [0.0, 0.0]); seg.rooms];
+    for (n, r) in g.nodes.iter().zip(&seg.room_of) {
+        if let Some(r) = r {
+            let s = sum[*r as usize];
+            let m = [s[0] / s[2], s[1] / s[2]];
+            let d = (n.position[0] - m[0]).powi(2) + (n.position[1] - m[1]).powi(2);
+            let b = &mut best[*r as usize];
+            if d < b.0 {
+                *b = (d, n.position);
+            }
+        }
+    }
+    best.into_iter().map(|b| b.1).collect()
+}
+
+/// MoMa-LLM's object-to-node assignment: among nodes within `OBJECT_NODE_RADIUS_M`, the
+/// lowest graph distance from the node nearest the viewpoint plus the object–node
+/// distance to the power 1.3; objects far from every node get none.
+pub fn assign_objects(g: &VoronoiGraph, objects: &[ObjectPlace]) -> Vec<(u32, u32)> {
+    let adj = g.adjacency();
+    // One Dijkstra per distinct viewpoint node.
+    let mut from: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+    let mut out = Vec::new();
+    for o in objects {
+        let Some(vp) = g.nearest(o.viewpoint) else {
+            return Vec::new();
+        };
+        let dist = from.entry(vp).or_insert_with(|| distances(&adj, vp));
+        let mut best: Option<(f64, u32)> = None;
+        for (i, n) in g.nodes.iter().enumerate() {
+            let d = (n.position[0] - o.centre[0]).hypot(n.position[1] - o.centre[1]);
+            if d > OBJECT_NODE_RADIUS_M || !dist[i].is_finite() {
+                continue;
+            }
+            let score = dist[i] + d.powf(OBJECT_DISTANCE_EXPONENT);
+            if best.is_none_or(|b| score < b.0) {
+                best = Some((score, i as u32));
+            }
+        }
+        if let Some((_, node)) = best {
+            out.push((o.instance, node));
+        }
+    }
+    out.sort_unstable();
+    out
+}

@@ -1,0 +1,328 @@
+"""The bridge's node logic, transport-free: the headless `SimNode` (`node.rs`) over the
+pybullet world. It applies actuation's commands of tick k-1 at tick k, publishes odometry
+every tick, a camera frame by the render rule (after 0.25 m or 10° of motion, or when
+something was opened), container views when an inspection shows something new, and the
+task request at tick 0; it serves `sim/control` and `sim/ground_truth` and freezes the
+ground truth when a terminal task status arrives. `on_tick` returns `(key, schema, body)`
+outputs in publication order; the zenoh shell (`node.py`) stamps and sends them.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from . import navgrid
+from .physics import PhysicsWorld
+from .scene import Episode, SceneError, wrap_angle
+from .world import ArticulateError, World
+
+log = logging.getLogger("cmar.pybullet")
+
+NODE_NAME = "sim"
+REACH_FACING_DEG = 60.0
+
+
+class Keys:
+    """The robot's keys (`keys.rs`), the ones the bridge uses."""
+
+    def __init__(self, robot: str):
+        if not robot or not all(c.isalnum() or c in "_-" for c in robot):
+            raise ValueError(f"`{robot}` is not a valid id: use letters, digits, `_` and `-` only")
+        r = f"cmar/{robot}"
+        self.root = r
+        self.odom = f"{r}/sensors/odom"
+        self.frame = f"{r}/sensors/head_camera/frame"
+        self.container_view = f"{r}/sensors/container_view"
+        self.task_request = f"{r}/task/request"
+        self.cmd_vel = f"{r}/actuation/cmd_vel"
+        self.articulate = f"{r}/actuation/articulate"
+        self.task_status = f"{r}/task/status"
+        self.sim_control = f"{r}/sim/control"
+        self.ground_truth = f"{r}/sim/ground_truth"
+        self.tick_all = f"{r}/tick/*"
+        self.alive_all = f"{r}/alive/*"
+
+    def tick(self, node):
+        return f"{self.root}/tick/{node}"
+
+    def alive(self, node):
+        return f"{self.root}/alive/{node}"
+
+    def subscribes(self):
+        return [self.cmd_vel, self.articulate, self.task_status]
+
+    def publishes(self):
+        return [self.odom, self.frame, self.container_view, self.task_request]
+
+    def schema_of(self, key):
+        return {
+            self.odom: "Odometry",
+            self.frame: "CameraFrame",
+            self.container_view: "ContainerView",
+            self.task_request: "TaskRequest",
+            self.cmd_vel: "CmdVel",
+            self.articulate: "Articulate",
+            self.task_status: "TaskStatus",
+        }.get(key) or ("TickDone" if key.startswith(f"{self.root}/tick/") else None)
+
+
+class Run:
+    """One running (or finished) episode."""
+
+    def __init__(self, episode: Episode, params: dict, gui: bool):
+        fetch = params["fetch"]
+        self.target = episode.target
+        self.task_request = episode.task_request(params["planner"]["step_limit"])
+        scene = episode.scene
+        self.physics = None
+        self.world = World(scene, episode.start, fetch, params["sim"]["dt"], self._collides)
+        self.physics = PhysicsWorld(scene, self.world.ids, params["camera"], fetch, gui=gui)
+        self.physics.fetch.place(episode.start)
+        self.ticks = 0
+        self.last_frame = None
+        self.frame_seq = 0
+        self.frames_rendered = 0
+        self.render_seconds = 0.0
+        self.cmd = {"linear": 0.0, "angular": 0.0}
+        self.articulate = []
+        self.geometry_stale = False
+        self.shortest_path = navgrid.shortest_path(scene, episode.start, episode.target, fetch["radius"], fetch["reach"])
+        self.shown = {}
+        self.finished = False
+        self.frozen = None
+
+    def _collides(self, pose):
+        return self.physics.collides_at(pose)
+
+    def close(self):
+        if self.physics is not None:
+            self.physics.close()
+
+    def labels(self, present):
+        w, sc, ids = self.world, self.world.scene, self.world.ids
+        out = []
+        for iid in present:
+            e = ids.entity(iid)
+            if e is None:
+                continue
+            kind, k = e
+            if kind == "object":
+                o = sc.objects[k]
+                out.append({"instance": iid, "category": o.category, "openable": o.is_articulated(), "open": w.object_open[k]})
+            elif kind == "door":
+                d = sc.doors[k]
+                out.append({"instance": iid, "category": "door", "openable": bool(d["openable"]), "open": w.door_open[k]})
+            elif kind == "wall":
+                out.append({"instance": iid, "category": "wall", "openable": False, "open": False})
+            else:
+                out.append({"instance": iid, "category": "floor", "openable": False, "open": False})
+        return out
+
+    def view_of(self, i):
+        w = self.world
+        opened = w.object_open[i]
+        children = [(c, "OnTop") for c in w.children(i, "on_top")]
+        if opened:
+            children += [(c, "Inside") for c in w.children(i, "inside")]
+        objects = [
+            {
+                "instance": w.ids.object(c),
+                "category": w.scene.objects[c].category,
+                "bbox": w.scene.objects[c].aabb(),
+                "relation": (rel, None),
+            }
+            for c, rel in children
+        ]
+        shown = (opened, tuple((o["instance"], o["relation"][0]) for o in objects))
+        return shown, objects
+
+    def inspect(self, i, stamp, out):
+        shown, objects = self.view_of(i)
+        if self.shown.get(i) == shown:
+            return
+        for o in objects:
+            e = self.world.ids.entity(o["instance"])
+            if e is not None and e[0] == "object":
+                self.world.seen.add(e[1])
+        out.append({"stamp": stamp, "container": self.world.ids.object(i), "opened": shown[0], "objects": objects})
+        self.shown[i] = shown
+
+
+class SimCore:
+    def __init__(self, params: dict, gui: bool = False):
+        self.params = params
+        self.keys = Keys(params["robot"]["id"])
+        self.gui = gui
+        self.run: Run | None = None
+
+    def reset(self, episode: Episode):
+        old, self.run = self.run, None
+        if old is not None:
+            old.close()
+        run = Run(episode, self.params, self.gui)
+        x, y, _ = episode.start
+        if run.physics.collides_at(episode.start):
+            run.close()
+            raise SceneError(f"start: the robot's footprint collides at ({x:.2f}, {y:.2f})")
+        run.physics.fetch.place(episode.start)
+        self.run = run
+
+    def close(self):
+        if self.run is not None:
+            self.run.close()
+            self.run = None
+
+    def is_idle(self) -> bool:
+        return self.run is None or self.run.finished
+
+    def ground_truth(self):
+        run = self.run
+        if run is None:
+            return None
+        if run.frozen is not None:
+            return run.frozen
+        w = run.world
+        x, y, yaw = w.pose
+        return {
+            "tick": max(run.ticks - 1, 0),
+            "robot": {"x": x, "y": y, "yaw": yaw},
+            "distance_travelled": w.distance,
+            "object_interactions": w.interactions,
+            "seen": w.seen_ids(),
+            "target_seen": w.category_seen(run.target),
+            "shortest_path": run.shortest_path,
+            "collisions": w.collisions,
+            "opened": w.opened_ids(),
+            "finished": run.finished,
+        }
+
+    def finish(self):
+        if self.run is not None:
+            self.run.finished = True
+            if self.run.frozen is None:
+                self.run.frozen = self.ground_truth()
+
+    # --- node callbacks --------------------------------------------------------------
+    def on_input(self, key: str, schema: str, body) -> None:
+        k = self.keys
+        if key == k.cmd_vel and schema == "CmdVel":
+            if not (math.isfinite(body["linear"]) and math.isfinite(body["angular"])):
+                raise ValueError(f"cmd_vel must be finite, got {body}")
+            if self.run is not None:
+                self.run.cmd = body
+        elif key == k.articulate and schema == "Articulate":
+            if self.run is not None:
+                self.run.articulate.append((body["instance"], body["action"][0]))
+        elif key == k.task_status and schema == "TaskStatus":
+            if body["state"][0] != "Running":
+                self.finish()
+        else:
+            raise ValueError(f"unexpected {schema} on `{key}`")
+
+    def on_tick(self):
+        """Runs one tick; returns `(outputs, stop_requested)`."""
+        run = self.run
+        out = []
+        if run is None or run.finished:
+            return out, False
+        params, k = self.params, self.keys
+        cam = params["camera"]
+        tick = run.ticks
+        stamp = tick * params["sim"]["dt"]
+        views = []
+        w = run.world
+        if tick > 0:
+            for instance, action in run.articulate:
+                try:
+                    e = w.articulate(instance, action)
+                except ArticulateError as err:
+                    log.debug("articulate %s refused: %s", instance, err)
+                    continue
+                run.geometry_stale = True
+                kind, i = e
+                if kind == "object":
+                    run.physics.set_object(i, w.object_open[i])
+                    if action == "Open":
+                        run.inspect(i, stamp, views)
+                else:
+                    run.physics.set_door(i, w.door_open[i])
+            run.articulate = []
+            cmd, run.cmd = run.cmd, {"linear": 0.0, "angular": 0.0}
+            w.step(cmd)
+            run.physics.fetch.place(w.pose)
+            run.physics.fetch.roll_wheels(w.linear, w.angular, params["sim"]["dt"])
+        else:
+            run.articulate = []
+            run.cmd = {"linear": 0.0, "angular": 0.0}
+        x, y, yaw = w.pose
+        out.append((k.odom, "Odometry", {"stamp": stamp, "pose": {"x": x, "y": y, "yaw": yaw}, "linear": w.linear, "angular": w.angular}))
+        if tick == 0:
+            out.append((k.task_request, "TaskRequest", run.task_request))
+        last = run.last_frame
+        due = (
+            last is None
+            or math.hypot(last[0] - x, last[1] - y) >= cam["render_every_m"]
+            or abs(math.degrees(wrap_angle(yaw - last[2]))) >= cam["render_every_deg"]
+            or run.geometry_stale
+        )
+        if due:
+            t0 = time.perf_counter()
+            fields, _ = run.physics.render(run.labels)
+            run.render_seconds += time.perf_counter() - t0
+            run.frames_rendered += 1
+            run.geometry_stale = False
+            frame = {"seq": run.frame_seq, "stamp": stamp, **fields}
+            run.frame_seq += 1
+            run.last_frame = w.pose
+            for iid in seen_instances(frame, cam["seen_min_pixels"], cam["seen_max_depth"]):
+                e = w.ids.entity(iid)
+                if e is not None and e[0] == "object":
+                    w.seen.add(e[1])
+            out.append((k.frame, "CameraFrame", frame))
+        if w.is_stopped():
+            facing = math.radians(REACH_FACING_DEG)
+            for i, o in enumerate(w.scene.objects):
+                if o.kind != "movable" and w.has_reached(i, facing):
+                    run.inspect(i, stamp, views)
+        for v in views:
+            out.append((k.container_view, "ContainerView", v))
+        run.ticks += 1
+        stop = False
+        if run.ticks >= params["sim"]["max_ticks"]:
+            self.finish()
+            stop = True
+        return out, stop
+
+    def on_query(self, key: str, request):
+        """Returns `(schema, body)` of the reply; raises ValueError for an error reply."""
+        k = self.keys
+        if key == k.sim_control:
+            if request is None or request["schema"] != "SimControl":
+                raise ValueError(f"`{key}` needs a SimControl request")
+            name, payload = request["body"]
+            if name == "Reset":
+                try:
+                    self.reset(Episode.from_json(payload["episode_json"]))
+                except (SceneError, RuntimeError) as e:
+                    return "SimReply", ("Error", str(e))
+                return "SimReply", ("Ok", None)
+            self.finish()
+            return "SimReply", ("Ok", None)
+        if key == k.ground_truth:
+            gt = self.ground_truth()
+            if gt is None:
+                raise ValueError("no episode has been started")
+            return "GroundTruth", gt
+        raise ValueError(f"no queryable on `{key}`")
+
+
+def seen_instances(frame, min_pixels, max_depth):
+    """Instances with at least `min_pixels` pixels within `max_depth`: the seen rule."""
+    seg, depth = frame["segmentation"], frame["depth"]
+    mask = (seg != 0) & (depth > 0) & (depth <= max_depth)
+    ids, counts = np.unique(seg[mask], return_counts=True)
+    return [int(i) for i, c in zip(ids, counts) if c >= min_pixels]

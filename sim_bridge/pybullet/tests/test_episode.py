@@ -1,0 +1,129 @@
+"""End to end through zenoh: `cmar up --bridge pybullet` runs the Rust robot nodes and this
+bridge as a separate process over one router. An IOS episode on the fixture house
+succeeds; three seeded episodes agree with the headless sim (`cmar episode --executor
+zenoh`) within the tolerance below; a bridge killed mid-episode ends the episode as a
+failure naming it, and nothing hangs.
+
+The `cmar` binary is `$CMAR_BIN`, else `target/ci/cmar` (build it first); it runs from the
+repo root and uses the venv's Python for the bridge (`$CMAR_VENV`, else `.venv`).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[3]
+CMAR = Path(os.environ.get("CMAR_BIN", REPO / "target" / "ci" / "cmar"))
+
+# pybullet vs headless: the same decisions are expected (success, and the same containers
+# opened, so OI agrees within 1), and distance within 20 %: the pybullet head camera sits
+# on the real Fetch head (0.16 m ahead of the base centre, 1.04 m up with the 20° tilt)
+# and the base collides with pybullet's Fetch geometry, so maps, paths and distances differ
+# a little from the headless sim's idealised camera and footprint.
+OI_TOLERANCE = 1
+DT_TOLERANCE = 0.20
+EPISODE_TIMEOUT = 240
+
+
+def cmar(*args, timeout=EPISODE_TIMEOUT):
+    if not CMAR.is_file():
+        pytest.fail(f"{CMAR} not found: build it (cargo build --profile ci) or set CMAR_BIN")
+    done = subprocess.run(
+        [str(CMAR), *args], cwd=REPO, capture_output=True, text=True, timeout=timeout
+    )
+    assert done.returncode == 0, f"cmar {' '.join(args)} failed:\n{done.stderr[-3000:]}"
+    lines = [l for l in done.stdout.splitlines() if l.startswith("{")]
+    assert lines, f"no JSON outcome in:\n{done.stdout}\n{done.stderr[-3000:]}"
+    return json.loads(lines[-1]), done.stderr
+
+
+def pybullet(target, seed):
+    return cmar("up", "--bridge", "pybullet", "--target", target, "--seed", str(seed), "--json")
+
+
+def headless(target, seed):
+    return cmar("episode", "--executor", "zenoh", "--target", target, "--seed", str(seed), "--json")
+
+
+def camera_rate(stderr):
+    lines = [l for l in stderr.splitlines() if "frames/s of the camera" in l]
+    return lines[-1] if lines else "(no camera report)"
+
+
+def test_an_ios_episode_in_pybullet_succeeds_through_zenoh():
+    out, err = pybullet("toothbrush", 2)
+    print(f"\npybullet toothbrush/2: {out}\n  {camera_rate(err)}")
+    assert out["success"], out
+    assert out["failure"] is None
+    assert out["oi"] >= 1, "the toothbrush is in a closed cabinet behind a closed door"
+    assert out["dt"] > 1.0 and out["ticks"] > 10
+    assert 0.0 < out["spl"] <= 1.0
+    assert out["shortest_path"] is not None and out["shortest_path"] > 0
+
+
+SEEDED = [("toothbrush", 2), ("spoon", 1), ("remote", 3)]
+
+
+@pytest.mark.parametrize("target,seed", SEEDED, ids=[f"{t}-{s}" for t, s in SEEDED])
+def test_seeded_episodes_agree_with_the_headless_sim(target, seed):
+    hb, _ = headless(target, seed)
+    pb, err = pybullet(target, seed)
+    print(f"\n{target}/{seed}")
+    for name, o in (("headless", hb), ("pybullet", pb)):
+        print(f"  {name:9} success {o['success']}  OI {o['oi']}  DT {o['dt']:.2f} m  SPL {o['spl']:.3f}"
+              f"  steps {o['steps']}  ticks {o['ticks']}  wall {o['wall_s']:.2f} s  {o['failure'] or ''}")
+    print(f"  {camera_rate(err)}")
+    # The ground-truth shortest path is the same computation on the same grid.
+    assert pb["shortest_path"] == pytest.approx(hb["shortest_path"], abs=1e-6)
+    assert pb["success"] == hb["success"]
+    assert abs(pb["oi"] - hb["oi"]) <= OI_TOLERANCE
+    assert pb["dt"] == pytest.approx(hb["dt"], rel=DT_TOLERANCE)
+
+
+def children(pid):
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        out += [int(c) for c in text]
+    return out
+
+
+def test_a_bridge_killed_mid_episode_fails_the_episode_and_nothing_hangs():
+    proc = subprocess.Popen(
+        [str(CMAR), "up", "--bridge", "pybullet", "--target", "toothbrush", "--seed", "2", "--json"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    err_lines = []
+    threading.Thread(target=lambda: err_lines.extend(proc.stderr), daemon=True).start()
+    try:
+        bridge = None
+        deadline = time.time() + 60
+        while bridge is None and time.time() < deadline:
+            kids = [c for c in children(proc.pid) if "cmar_pybullet" in Path(f"/proc/{c}/cmdline").read_text()]
+            bridge = kids[0] if kids else None
+            time.sleep(0.1)
+        assert bridge is not None, "the bridge process never started"
+        # Let the episode get going (reset, world build, some ticks), then kill -9.
+        time.sleep(6.0)
+        assert proc.poll() is None, "the episode ended before the bridge could be killed"
+        os.kill(bridge, signal.SIGKILL)
+        started = time.time()
+        out, _ = proc.communicate(timeout=60)
+        took = time.time() - started
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    print(f"\nexit {proc.returncode} {took:.1f} s after the kill: {out.strip()}")
+    assert proc.returncode == 0, "".join(err_lines)[-3000:]
+    outcome = json.loads([l for l in out.splitlines() if l.startswith("{")][-1])
+    assert not outcome["success"]
+    assert "`sim` lost its liveliness" in outcome["failure"]
+    assert took < 30, "the peers must notice the loss promptly"

@@ -1,0 +1,173 @@
+"""Golden bytes: the Python codec writes exactly the bytes the Rust codec wrote into
+`tests/golden/` (by `cargo test --test golden_bytes`), and reads them back to the same
+values, in bincode and in JSON. The values below mirror `golden()` in that Rust test."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cmar_pybullet import wire
+
+GOLDEN = Path(__file__).resolve().parents[3] / "tests" / "golden"
+
+
+def intrinsics(w, h, hfov_deg):
+    fx = 0.5 * w / math.tan(0.5 * math.radians(hfov_deg))
+    return {"width": w, "height": h, "fx": fx, "fy": fx, "cx": 0.5 * w, "cy": 0.5 * h}
+
+
+FRAME = {
+    "seq": 5,
+    "stamp": 1.5,
+    "intrinsics": intrinsics(4, 3, 58.0),
+    "camera_pose": {"translation": [1.0, -2.0, 1.06], "rotation": [0.5, -0.5, 0.5, -0.5]},
+    "rgb": bytes((i * 7) % 256 for i in range(36)),
+    "depth": np.arange(12, dtype=np.float32) * np.float32(0.25),
+    "segmentation": (np.arange(12) % 4).astype(np.uint32),
+    "labels": [
+        {"instance": 1, "category": "fridge", "openable": True, "open": False},
+        {"instance": 3, "category": "mug", "openable": False, "open": False},
+    ],
+}
+
+CASES = [
+    ("camera_frame", "CameraFrame", 15, 5, "sim", FRAME),
+    (
+        "odometry",
+        "Odometry",
+        7,
+        7,
+        "sim",
+        {"stamp": 0.7, "pose": {"x": 1.25, "y": -2.5, "yaw": 0.5}, "linear": 0.35, "angular": -0.08},
+    ),
+    (
+        "container_view",
+        "ContainerView",
+        9,
+        0,
+        "sim",
+        {
+            "stamp": 0.9,
+            "container": 2,
+            "opened": True,
+            "objects": [
+                {
+                    "instance": 10,
+                    "category": "spoon",
+                    "bbox": {"min": [0.26, 1.28, 0.69], "max": [0.44, 1.32, 0.71]},
+                    "relation": ("Inside", None),
+                }
+            ],
+        },
+    ),
+    (
+        "task_request",
+        "TaskRequest",
+        0,
+        0,
+        "sim",
+        {"task": ("Ios", None), "target": ("Category", "toothbrush"), "step_limit": 50},
+    ),
+    (
+        "tick_done",
+        "TickDone",
+        12,
+        12,
+        "sim",
+        {
+            "node": "sim",
+            "counts": [("cmar/fetch/sensors/head_camera/frame", 1), ("cmar/fetch/sensors/odom", 1)],
+        },
+    ),
+    ("cmd_vel", "CmdVel", 11, 4, "actuation", {"linear": 0.5, "angular": -1.25}),
+    ("articulate", "Articulate", 20, 1, "actuation", {"instance": 40, "action": ("Open", None)}),
+    (
+        "task_status_done",
+        "TaskStatus",
+        30,
+        2,
+        "reasoning",
+        {"state": ("Done", {"instance": 40}), "steps": 11, "reasoner_calls": 0, "tokens": 0},
+    ),
+    (
+        "task_status_failed",
+        "TaskStatus",
+        31,
+        3,
+        "reasoning",
+        {"state": ("Failed", "step limit"), "steps": 50, "reasoner_calls": 2, "tokens": 1234},
+    ),
+    ("sim_control_reset", "SimControl", 0, 0, "supervisor", ("Reset", {"episode_json": '{"seed": 2}'})),
+    ("sim_reply_error", "SimReply", 3, 0, "sim", ("Error", "start: the robot's footprint collides")),
+    (
+        "ground_truth",
+        "GroundTruth",
+        698,
+        0,
+        "sim",
+        {
+            "tick": 698,
+            "robot": {"x": 6.4, "y": 9.0, "yaw": 1.5},
+            "distance_travelled": 21.94,
+            "object_interactions": 4,
+            "seen": ["bathroom_cabinet", "toothbrush"],
+            "target_seen": True,
+            "shortest_path": 10.66,
+            "collisions": 0,
+            "opened": ["door_bathroom"],
+            "finished": True,
+        },
+    ),
+]
+
+
+def normalise(v):
+    """Comparable form: numpy arrays as lists, tuples as lists."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, dict):
+        return {k: normalise(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [normalise(x) for x in v]
+    return v
+
+
+@pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
+def test_python_bincode_is_byte_identical_to_rust(name, schema, tick, seq, source, body):
+    golden = (GOLDEN / f"{name}.bin").read_bytes()
+    enc, payload = wire.encode(schema, tick, seq, source, body)
+    assert enc == f"application/bincode;cmar.{schema}/1"
+    assert payload == golden, f"{name}: python wrote {len(payload)} bytes, rust {len(golden)}"
+    back = wire.decode(enc, golden, expected=schema)
+    assert (back["tick"], back["seq"], back["source"]) == (tick, seq, source)
+    assert normalise(back["body"]) == normalise(body)
+
+
+@pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
+def test_python_json_matches_rust_json(name, schema, tick, seq, source, body):
+    golden = (GOLDEN / f"{name}.json").read_bytes()
+    enc = wire.encoding_string(schema, "json")
+    back = wire.decode(enc, golden, expected=schema)
+    assert normalise(back["body"]) == normalise(body)
+    # The same document (f32 digits aside, which serde prints as the shortest f32).
+    _, mine = wire.encode(schema, tick, seq, source, body, fmt="json")
+    assert normalise(wire.decode(enc, mine)["body"]) == normalise(back["body"])
+    if schema != "CameraFrame":
+        assert json.loads(mine) == json.loads(golden)
+
+
+def test_bad_payloads_are_refused():
+    enc, payload = wire.encode("CmdVel", 1, 0, "actuation", {"linear": 0.0, "angular": 0.0})
+    with pytest.raises(wire.WireError):
+        wire.decode(enc, payload + b"\x00")
+    with pytest.raises(wire.WireError):
+        wire.decode(enc, payload[:-1])
+    with pytest.raises(wire.WireError):
+        wire.decode(enc, payload, expected="Articulate")
+    with pytest.raises(wire.WireError):
+        wire.decode("application/bincode;cmar.CmdVel/9", payload)
+    with pytest.raises(wire.WireError):
+        wire.decode("text/plain", payload)
