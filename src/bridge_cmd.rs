@@ -188,7 +188,13 @@ pub fn run_pybullet(
     let keys = Keys::new(&params.robot.id)?;
     // The whole robot graph, the sim included, so every node knows who feeds whom; the
     // headless SimNode itself is not run: the Python process is `sim`.
-    let nodes = graphs::robot_nodes(&keys, params, None, &args.planner)?;
+    let nodes = graphs::robot_nodes(
+        &keys,
+        params,
+        None,
+        &args.planner,
+        graphs::reasoner_for(&args.planner, params, Some(&args.net))?,
+    )?;
     let graph = Arc::new(Graph::new(
         nodes.iter().map(|n| n.spec()).collect(),
         &keys.sim_all(),

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+use cmar_commonsense::Reasoner;
 use cmar_msgs::{GroundTruth, Keys, Msg, Pose2, SimControl, SimReply, TaskState, TaskStatus};
 use cmar_node::lockstep::StepOutcome;
 use cmar_node::{Graph, Lockstep, Params};
@@ -149,15 +150,17 @@ fn terminal(status: &Option<TaskStatus>) -> bool {
 }
 
 /// Runs an episode under the lockstep executor.
+/// `reasoner`: a shared Reasoner (benchmarks); `None` builds the configured one.
 pub fn run_lockstep(
     params: &Params,
     episode: &Episode,
     planner: &str,
+    reasoner: Option<Arc<dyn Reasoner>>,
     verbose: bool,
 ) -> Result<(Outcome, Trace)> {
     let started = Instant::now();
     let keys = Keys::new(&params.robot.id)?;
-    let nodes = graphs::robot_nodes(&keys, params, Some(episode.clone()), planner)?;
+    let nodes = graphs::robot_nodes(&keys, params, Some(episode.clone()), planner, reasoner)?;
     let mut bus = Lockstep::new(nodes, &keys.sim_all())?;
     let status_tap = bus.tap(&keys.task_status());
     let odom_tap = bus.tap(&keys.odom());
@@ -236,7 +239,13 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     }
     let _router = crate::deploy::open_router(&net)?;
     let keys = Keys::new(&params.robot.id)?;
-    let nodes = graphs::robot_nodes(&keys, params, None, &args.planner)?;
+    let nodes = graphs::robot_nodes(
+        &keys,
+        params,
+        None,
+        &args.planner,
+        graphs::reasoner_for(&args.planner, params, Some(&args.net))?,
+    )?;
     let graph = Arc::new(Graph::new(
         nodes.iter().map(|n| n.spec()).collect(),
         &keys.sim_all(),
@@ -381,7 +390,7 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     let episode = load_episode(args, &params)?;
     let (outcome, trace) = match executor {
         Executor::Lockstep => {
-            let (o, t) = run_lockstep(&params, &episode, &args.planner, args.verbose)?;
+            let (o, t) = run_lockstep(&params, &episode, &args.planner, None, args.verbose)?;
             (o, Some(t))
         }
         Executor::Zenoh => (run_zenoh(args, &params, &episode)?, None),
@@ -389,7 +398,7 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     if let Some(path) = &args.render {
         let trace = match trace {
             Some(t) => t,
-            None => run_lockstep(&params, &episode, &args.planner, false)?.1,
+            None => run_lockstep(&params, &episode, &args.planner, None, false)?.1,
         };
         render(&episode, &trace, path)?;
     }

@@ -9,7 +9,11 @@ use cmar_msgs::Keys;
 use cmar_node::diag::{Pace, Pulse, Relay, Sink};
 use cmar_node::{Node, Params};
 use cmar_perception::PerceptionNode;
-use cmar_reasoning::{planner_by_name, PlannerNode};
+use std::sync::Arc;
+
+use cmar_commonsense::Reasoner;
+use cmar_node::params::RoomSegmentation;
+use cmar_reasoning::{needs_reasoner, planner_by_name, PlannerNode};
 use cmar_sim::{Episode, SimNode};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,12 +54,48 @@ pub fn diag_nodes(keys: &Keys, args: &DiagArgs) -> Vec<Box<dyn Node>> {
 
 /// The robot graph in rank order. The bridge comes first (it owns the clock), then the
 /// nodes in the order data flows through them within a tick.
+/// The Reasoner of `commonsense.backend` when `planner` needs one. The gateway backend
+/// reaches the edge peer through `net` (the robot-peer zenoh config).
+pub fn reasoner_for(
+    planner: &str,
+    params: &Params,
+    net: Option<&crate::NetArgs>,
+) -> Result<Option<Arc<dyn Reasoner>>> {
+    if !needs_reasoner(planner) {
+        return Ok(None);
+    }
+    let gateway = match (params.commonsense.backend.as_str(), net) {
+        ("gateway", Some(net)) => Some(crate::llm_gateway::robot_client(net, params)?),
+        _ => None,
+    };
+    Ok(Some(cmar_commonsense::from_params(
+        &params.commonsense,
+        gateway,
+    )?))
+}
+
+/// The parameters a method runs with: MoMa-LLM w/ Hydra maps with constriction-based
+/// room segmentation; every other method with the configured one.
+pub fn params_for(planner: &str, params: &Params) -> Params {
+    let mut p = params.clone();
+    if planner == "moma-llm-hydra" {
+        p.map.segmentation = RoomSegmentation::Constriction;
+    }
+    p
+}
+
 pub fn robot_nodes(
     keys: &Keys,
     params: &Params,
     episode: Option<Episode>,
     planner: &str,
+    reasoner: Option<Arc<dyn Reasoner>>,
 ) -> Result<Vec<Box<dyn Node>>> {
+    let params = &params_for(planner, params);
+    let reasoner = match reasoner {
+        Some(r) => Some(r),
+        None => reasoner_for(planner, params, None)?,
+    };
     let sim = match episode {
         Some(ep) => SimNode::with_episode(params.clone(), ep)?,
         None => SimNode::new(params.clone())?,
@@ -67,7 +107,7 @@ pub fn robot_nodes(
         Box::new(PlannerNode::new(
             keys.clone(),
             params,
-            planner_by_name(planner, params)?,
+            planner_by_name(planner, params, reasoner)?,
         )),
         Box::new(ActuationNode::new(keys.clone(), params)),
     ])
@@ -81,7 +121,7 @@ pub fn build(
     let keys = Keys::new(&params.robot.id)?;
     let nodes = match kind {
         GraphKind::Diag => diag_nodes(&keys, diag),
-        GraphKind::Robot => robot_nodes(&keys, params, None, "greedy")?,
+        GraphKind::Robot => robot_nodes(&keys, params, None, "greedy", None)?,
     };
     Ok((keys, nodes))
 }

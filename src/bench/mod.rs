@@ -45,8 +45,8 @@ pub struct BenchArgs {
     pub params: PathBuf,
 }
 
-/// Methods this build can run, in the paper's table order.
-pub const METHODS: &[&str] = &["random", "greedy"];
+/// Methods, in the paper's table order.
+pub use cmar_reasoning::PLANNERS as METHODS;
 
 fn methods(requested: &[String]) -> Result<Vec<String>> {
     if requested.iter().any(|m| m == "all") {
@@ -54,18 +54,30 @@ fn methods(requested: &[String]) -> Result<Vec<String>> {
     }
     for m in requested {
         if !METHODS.contains(&m.as_str()) {
-            bail!(
-                "unknown or not yet available method `{m}` (available: {})",
-                METHODS.join(", ")
-            );
+            bail!("unknown method `{m}` (known: {})", METHODS.join(", "));
         }
     }
     Ok(requested.to_vec())
 }
 
+/// Methods that have no meaning under the embedded backend (they need an LLM).
+fn needs_llm(method: &str) -> bool {
+    method == "unstructured-llm"
+}
+
 pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     let params = crate::deploy::load_params(&args.params)?;
-    let methods = methods(&args.methods)?;
+    let requested = methods(&args.methods)?;
+    let embedded = params.commonsense.backend == "embedded";
+    let (skipped, methods): (Vec<String>, Vec<String>) = requested
+        .into_iter()
+        .partition(|m| embedded && needs_llm(m));
+    // One Reasoner for every episode: answers are deterministic and its embedding cache
+    // is shared.
+    let reasoner = match methods.iter().find(|m| cmar_reasoning::needs_reasoner(m)) {
+        Some(m) => crate::graphs::reasoner_for(m, &params, None)?,
+        None => None,
+    };
     let houses = crate::houses::resolve(&args.houses, &params)?;
     let episodes = suite::suite(
         &houses,
@@ -94,7 +106,14 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
                 let mut p = params.clone();
                 // Seeded planners draw from the episode's own seed.
                 p.planner.seed = episodes[e].episode.seed;
-                let r = run_lockstep(&p, &episodes[e].episode, &methods[m], false).map(|(o, _)| o);
+                let r = run_lockstep(
+                    &p,
+                    &episodes[e].episode,
+                    &methods[m],
+                    reasoner.clone(),
+                    false,
+                )
+                .map(|(o, _)| o);
                 bar.inc(1);
                 (m, e, r)
             })
@@ -120,13 +139,14 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let task_name = format!("{task:?}").to_lowercase();
-    let report = report::Report::new(
+    let mut report = report::Report::new(
         &task_name,
         &params.commonsense.backend,
         &methods,
         &rows,
         args.seed,
     );
+    report.needs_llm = skipped;
     report::write_all(&args.out, &report, &rows, wall)?;
     println!("{}", report.markdown());
     println!(

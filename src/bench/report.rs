@@ -233,6 +233,9 @@ pub struct Report {
     pub paired: BTreeMap<String, BTreeMap<String, [f64; 3]>>,
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub levels: BTreeMap<String, Summary>,
+    /// Methods left out because they need an LLM backend.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub needs_llm: Vec<String>,
     #[serde(skip)]
     all: Summary,
 }
@@ -267,6 +270,7 @@ impl Report {
             methods: all.methods.clone(),
             paired: all.paired.clone(),
             levels,
+            needs_llm: Vec::new(),
             all,
         }
     }
@@ -277,8 +281,17 @@ impl Report {
             self.task.to_uppercase(),
             self.backend
         );
+        let skipped: String = self
+            .needs_llm
+            .iter()
+            .map(|m| format!("| {m} | needs an LLM backend | | | | | |\n"))
+            .collect();
         if self.levels.is_empty() {
-            s += &self.all.markdown(self.task == "ios");
+            s += &self.all.markdown(self.task == "ios").replacen(
+                "\n\n",
+                &format!("\n{skipped}\n"),
+                1,
+            );
             return s;
         }
         for (l, summary) in &self.levels {
@@ -337,4 +350,96 @@ pub fn write_all(dir: &Path, report: &Report, rows: &[EpisodeRow], wall_s: f64) 
     });
     write("timing.json", serde_json::to_string_pretty(&timing)? + "\n")?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::suite::SuiteEpisode;
+    use crate::episode::outcome;
+    use cmar_msgs::{GroundTruth, Pose2, TaskState, TaskStatus};
+
+    fn gt(dt: f64, oi: u32, seen: bool, l: f64) -> GroundTruth {
+        GroundTruth {
+            tick: 100,
+            robot: Pose2::default(),
+            distance_travelled: dt,
+            object_interactions: oi,
+            seen: Vec::new(),
+            target_seen: seen,
+            shortest_path: Some(l),
+            collisions: 0,
+            opened: Vec::new(),
+            finished: true,
+        }
+    }
+
+    fn status(state: TaskState) -> TaskStatus {
+        TaskStatus {
+            state,
+            steps: 3,
+            reasoner_calls: 0,
+            tokens: 0,
+        }
+    }
+
+    #[test]
+    fn metrics_of_a_hand_built_log_equal_the_hand_computed_values() {
+        let fixture = cmar_sim::fixture_house().expect("the fixture house parses");
+        let ep = |seed| SuiteEpisode {
+            house: "h".into(),
+            label: format!("h #{seed}"),
+            level: None,
+            episode: cmar_sim::Episode {
+                scene: fixture.clone(),
+                start: Pose2::default(),
+                target: "mug".into(),
+                seed,
+                task: cmar_sim::Task::Ios,
+                level: None,
+                prior: None,
+                change: None,
+                shortest_path: None,
+            },
+        };
+        let done = TaskState::Done { instance: Some(1) };
+        // 1: found, path 10 m for a shortest 5 m: SPL 0.5, OI 2.
+        // 2: found on the shortest path: SPL 1, OI 0 (a travelled 3 m < l = 4 m counts as l).
+        // 3: done() without the bridge having seen it: a failure, SPL 0, OI 4, DT 20.
+        // 4: gave up: a failure with its reason, OI 1, DT 7.
+        let log = [
+            outcome(&status(done.clone()), &gt(10.0, 2, true, 5.0), 0.0),
+            outcome(&status(done.clone()), &gt(3.0, 0, true, 4.0), 0.0),
+            outcome(&status(done), &gt(20.0, 4, false, 6.0), 0.0),
+            outcome(
+                &status(TaskState::Failed("step limit".into())),
+                &gt(7.0, 1, false, 2.0),
+                0.0,
+            ),
+        ];
+        assert!((log[0].spl - 0.5).abs() < 1e-12);
+        assert!((log[1].spl - 1.0).abs() < 1e-12);
+        assert_eq!(
+            log[2].failure.as_deref(),
+            Some("done() without having seen the target")
+        );
+        assert_eq!(log[3].failure.as_deref(), Some("step limit"));
+        let rows: Vec<EpisodeRow> = log
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| EpisodeRow::new("greedy", &ep(i as u64), o))
+            .collect();
+        let s = Summary::new(&["greedy".to_string()], &rows, 7);
+        let m = &s.methods["greedy"];
+        assert_eq!(m.episodes, 4);
+        assert!((m.sr - 0.5).abs() < 1e-12, "SR {}", m.sr);
+        assert!((m.spl - 1.5 / 4.0).abs() < 1e-12, "SPL {}", m.spl);
+        assert!((m.oi - 7.0 / 4.0).abs() < 1e-12, "OI {}", m.oi);
+        assert!((m.dt - 40.0 / 4.0).abs() < 1e-12, "DT {}", m.dt);
+        assert!(m.sr_ci[0] <= m.sr && m.sr <= m.sr_ci[1]);
+        // Percent in Markdown, fractions in JSON.
+        assert!(s.markdown(false).contains("| greedy | 50.0 ["));
+        let json = serde_json::to_value(&s).expect("a summary serialises");
+        assert_eq!(json["methods"]["greedy"]["sr"], 0.5);
+    }
 }

@@ -2,6 +2,12 @@
 //! baselines), the baseline planners, and `PlannerNode`, which turns a planner's
 //! high-level decisions into actuation goals and owns the task's bookkeeping.
 
+pub mod area_opt;
+pub mod baselines;
+pub mod choice;
+pub mod cmar;
+pub mod container_order;
+pub mod f3dsg;
 pub mod greedy;
 pub mod node;
 pub mod oracle;
@@ -9,8 +15,9 @@ pub mod planner;
 pub mod random;
 pub mod target;
 
+pub use cmar::{CmarOptions, CmarPlanner, ContainerOrder};
 pub use greedy::GreedyPlanner;
-pub use node::{planner_by_name, PlannerNode, UnknownPlanner};
+pub use node::{needs_reasoner, planner_by_name, PlannerNode, UnknownPlanner, PLANNERS};
 pub use oracle::{OracleError, PathOracle, TableOracle};
 pub use planner::{
     candidates, unsupported_target, Action, Belief, Blacklist, Candidate, Decision, Outcome,

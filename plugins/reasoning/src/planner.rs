@@ -46,6 +46,9 @@ pub struct Decision {
     pub action: Action,
     /// Why, for logs and `reasoning/plan`.
     pub reason: String,
+    /// False for the later parts of one macro action (the container visits of an
+    /// `inspect`): the step limit counts high-level steps.
+    pub counts_as_step: bool,
 }
 
 impl Decision {
@@ -53,6 +56,23 @@ impl Decision {
         Self {
             action,
             reason: reason.into(),
+            counts_as_step: true,
+        }
+    }
+
+    /// This decision continues the macro action of an earlier one.
+    pub fn within_macro(self) -> Self {
+        Self {
+            counts_as_step: false,
+            ..self
+        }
+    }
+
+    /// This decision starts a high-level step.
+    pub fn counting(self) -> Self {
+        Self {
+            counts_as_step: true,
+            ..self
         }
     }
 }

@@ -460,7 +460,21 @@ fn unexpected_messages_are_reported_not_swallowed() {
 #[test]
 fn planners_are_found_by_name() {
     let p = Params::default();
-    assert_eq!(planner_by_name("greedy", &p).unwrap().name(), "greedy");
-    assert_eq!(planner_by_name("random", &p).unwrap().name(), "random");
-    assert!(planner_by_name("oracle", &p).is_err());
+    assert_eq!(
+        planner_by_name("greedy", &p, None).unwrap().name(),
+        "greedy"
+    );
+    assert_eq!(
+        planner_by_name("random", &p, None).unwrap().name(),
+        "random"
+    );
+    assert!(matches!(
+        planner_by_name("oracle", &p, None),
+        Err(UnknownPlanner::Unknown(_))
+    ));
+    // Reasoner-backed planners say what they lack.
+    assert!(matches!(
+        planner_by_name("cmar", &p, None),
+        Err(UnknownPlanner::NoReasoner(..))
+    ));
 }

@@ -1,0 +1,695 @@
+//! The CMAR planner (paper §III-B, §III-C) and its ablations. Each step it rebuilds the
+//! F3DSG from what the robot has observed and picks a macro action — `explore(room)`
+//! (a frontier), `open(room, door)`, `inspect(room, area)` or `done()` — by the shared
+//! ranking rule ([`crate::choice`]). An `inspect` is decomposed into container visits
+//! ordered by Eq. 3 (every container of the area, opened if closed); the visits of one
+//! inspect count as one high-level step. For TR the memory of where the target was seen
+//! comes first: its original area(s) by A* distance, original containers first inside
+//! them, then the areas the Reasoner infers it was moved to.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+
+use cmar_commonsense::{Candidate as Cand, CandidateKind, Reasoner};
+use cmar_msgs::{ObservedObject, PathGoal, TargetSpec, TaskKind};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::choice;
+use crate::container_order::{self, Remaining, Weights};
+use crate::f3dsg::{GraphBuilder, SceneGraph};
+use crate::oracle::PathOracle;
+use crate::planner::{Action, Belief, Decision, PlanError, Planner, Usage, NOTHING_LEFT};
+
+/// How the containers of an inspected area are ordered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContainerOrder {
+    /// Eq. 3: distance, similarity, risk.
+    Eq3,
+    /// Seeded random order (ablation).
+    Random,
+    /// Nearest first by A* (ablation).
+    Greedy,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CmarOptions {
+    /// Eq. 2 area optimisation (off: "w/o area optimisation").
+    pub optimise_areas: bool,
+    pub order: ContainerOrder,
+    pub weights: Weights,
+    pub sigma: f64,
+    pub seed: u64,
+}
+
+impl CmarOptions {
+    pub fn from_params(params: &cmar_node::Params) -> Self {
+        let c = &params.cmar;
+        Self {
+            optimise_areas: true,
+            order: ContainerOrder::Eq3,
+            weights: Weights {
+                alpha: c.alpha,
+                beta: c.beta,
+                gamma: c.gamma,
+            },
+            sigma: c.sigma,
+            seed: params.planner.seed,
+        }
+    }
+}
+
+/// The area being inspected: its containers, and the ones to visit before the others
+/// (the target's original containers, TR).
+#[derive(Debug, Clone)]
+struct Inspection {
+    area: usize,
+    containers: Vec<u32>,
+    first: Vec<u32>,
+}
+
+pub struct CmarPlanner {
+    name: String,
+    opts: CmarOptions,
+    builder: GraphBuilder,
+    reasoner: Arc<dyn Reasoner>,
+    rng: ChaCha8Rng,
+    inspection: Option<Inspection>,
+    /// Memory (§III-C): where each object was last known to be, container by container,
+    /// from the first decision on (for NTS / TR that is the prior).
+    remembered: Option<BTreeMap<u32, u32>>,
+    /// TR: the target's original containers.
+    originals: Vec<u32>,
+    /// Changes seen against memory so far: (moved, missing, new).
+    pub changes: (u32, u32, u32),
+    calls: u32,
+    last_graph: Option<SceneGraph>,
+}
+
+/// The target as a phrase for the Reasoner.
+fn target_text(t: &TargetSpec) -> &str {
+    match t {
+        TargetSpec::Category(c) | TargetSpec::Instruction(c) => c,
+    }
+}
+
+impl CmarPlanner {
+    pub fn new(name: &str, reasoner: Arc<dyn Reasoner>, opts: CmarOptions) -> Self {
+        Self {
+            name: name.to_string(),
+            builder: GraphBuilder::new(reasoner.clone(), opts.optimise_areas, opts.sigma),
+            reasoner,
+            rng: ChaCha8Rng::seed_from_u64(opts.seed),
+            opts,
+            inspection: None,
+            remembered: None,
+            originals: Vec::new(),
+            changes: (0, 0, 0),
+            calls: 0,
+            last_graph: None,
+        }
+    }
+
+    /// The latest scene graph, for reports.
+    pub fn scene_graph(&self) -> Option<&SceneGraph> {
+        self.last_graph.as_ref()
+    }
+
+    fn visited(belief: &Belief, c: u32) -> bool {
+        belief.blacklist.contains_object(c) || belief.opened.contains(&c)
+    }
+
+    fn container_action(o: &ObservedObject) -> Action {
+        if o.openable && !o.open {
+            Action::Open {
+                instance: o.instance,
+            }
+        } else {
+            Action::Inspect {
+                instance: o.instance,
+            }
+        }
+    }
+
+    /// Memory and change events: on the first call the belief is memory; later, a
+    /// remembered object carried by another container has moved, one whose container was
+    /// visited without seeing it is missing, and a live object memory lacks is new.
+    fn update_memory(&mut self, belief: &Belief, g: &SceneGraph) {
+        match &self.remembered {
+            None => {
+                self.remembered = Some(g.support.clone());
+                if belief.task == TaskKind::Tr {
+                    let mut originals: Vec<u32> = g
+                        .support
+                        .iter()
+                        .filter(|(m, _)| {
+                            belief
+                                .objects
+                                .get(m)
+                                .is_some_and(|o| belief.is_target(&o.category))
+                        })
+                        .map(|(_, c)| *c)
+                        .collect();
+                    originals.sort_unstable();
+                    originals.dedup();
+                    self.originals = originals;
+                }
+            }
+            Some(memory) => {
+                let mut moved = 0;
+                let mut missing = 0;
+                for (m, c) in memory {
+                    match g.support.get(m) {
+                        Some(now) if now != c && belief.objects.get(m).is_some_and(|o| o.seen) => {
+                            moved += 1
+                        }
+                        _ if Self::visited(belief, *c)
+                            && belief.objects.get(m).is_some_and(|o| !o.seen) =>
+                        {
+                            missing += 1
+                        }
+                        _ => {}
+                    }
+                }
+                let new = g.support.keys().filter(|m| !memory.contains_key(m)).count() as u32;
+                self.changes = (moved, missing, new);
+            }
+        }
+    }
+
+    /// Path length from the robot to an object, `None` when unreachable.
+    fn distance(
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+        goal: &PathGoal,
+    ) -> Result<Option<f64>, PlanError> {
+        Ok(oracle
+            .length(belief.robot.xy(), goal)?
+            .filter(|l| l.is_finite()))
+    }
+
+    /// The next container of the running inspection, by the configured order.
+    fn next_container(
+        &mut self,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Option<Decision>, PlanError> {
+        let Some(insp) = self.inspection.clone() else {
+            return Ok(None);
+        };
+        let left = |list: &[u32]| -> Vec<u32> {
+            list.iter()
+                .copied()
+                .filter(|&c| !Self::visited(belief, c) && belief.objects.contains_key(&c))
+                .collect()
+        };
+        let first = left(&insp.first);
+        let pool = if first.is_empty() {
+            left(&insp.containers)
+        } else {
+            first
+        };
+        let mut reachable = Vec::new();
+        for c in pool {
+            if let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(c))? {
+                reachable.push((c, d));
+            }
+        }
+        if reachable.is_empty() {
+            self.inspection = None;
+            return Ok(None);
+        }
+        let target = target_text(&belief.target);
+        let chosen = match self.opts.order {
+            ContainerOrder::Greedy => reachable
+                .iter()
+                .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+                .map(|x| x.0),
+            ContainerOrder::Random => reachable.choose(&mut self.rng).map(|x| x.0),
+            ContainerOrder::Eq3 => {
+                // P_i: the Reasoner's P(target | container) (for the embedded backend the
+                // placement table blended with the MiniLM cosine of name and target).
+                let cands: Vec<Cand> = reachable
+                    .iter()
+                    .map(|(c, _)| {
+                        Cand::new(
+                            c.to_string(),
+                            CandidateKind::Container,
+                            &belief.objects[c].category,
+                        )
+                    })
+                    .collect();
+                self.calls += 1;
+                let ranking = self
+                    .reasoner
+                    .rank(target, &cands)
+                    .map_err(|e| PlanError::Failed(format!("reasoner: {e}")))?;
+                let remaining: Vec<Remaining> = reachable
+                    .iter()
+                    .map(|&(c, d)| Remaining {
+                        instance: c,
+                        distance: d,
+                        similarity: ranking.p_of(&c.to_string()).unwrap_or(0.0),
+                    })
+                    .collect();
+                container_order::select(&remaining, self.opts.weights)
+                    .map(|i| remaining[i].instance)
+            }
+        };
+        let Some(c) = chosen else {
+            return Ok(None);
+        };
+        let o = &belief.objects[&c];
+        Ok(Some(
+            Decision::new(
+                Self::container_action(o),
+                format!(
+                    "inspect area {}: {} {c} next ({} left, {:?} order)",
+                    insp.area,
+                    o.category,
+                    reachable.len(),
+                    self.opts.order
+                ),
+            )
+            .within_macro(),
+        ))
+    }
+
+    /// Starts inspecting `area` and returns its first container visit.
+    fn start_inspection(
+        &mut self,
+        g: &SceneGraph,
+        area: usize,
+        first: Vec<u32>,
+        why: String,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Option<Decision>, PlanError> {
+        self.inspection = Some(Inspection {
+            area,
+            containers: g.areas[area].containers.clone(),
+            first,
+        });
+        Ok(self.next_container(belief, oracle)?.map(|d| {
+            let reason = format!("{why}; {}", d.reason);
+            Decision { reason, ..d }.counting()
+        }))
+    }
+
+    fn area_candidate(g: &SceneGraph, belief: &Belief, a: usize) -> Cand {
+        let area = &g.areas[a];
+        let name = area.function.clone().unwrap_or_else(|| "area".into());
+        let mut c = Cand::new(format!("area:{a}"), CandidateKind::Area, name)
+            .with_containers(
+                area.containers
+                    .iter()
+                    .map(|c| belief.objects[c].category.clone()),
+            )
+            .with_objects(
+                area.containers
+                    .iter()
+                    .flat_map(|c| g.carried.get(c).cloned().unwrap_or_default())
+                    .chain(area.others.iter().copied())
+                    .filter_map(|m| belief.objects.get(&m).map(|o| o.category.clone())),
+            );
+        c.room = g.room_label(area.room).map(str::to_string);
+        c
+    }
+
+    /// Areas with containers still to visit, with the A* distance to their nearest one.
+    fn open_areas(
+        g: &SceneGraph,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Vec<(usize, f64)>, PlanError> {
+        let mut out = Vec::new();
+        for area in &g.areas {
+            let mut nearest: Option<f64> = None;
+            for &c in &area.containers {
+                if Self::visited(belief, c) {
+                    continue;
+                }
+                if let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(c))? {
+                    nearest = Some(nearest.map_or(d, |n: f64| n.min(d)));
+                }
+            }
+            if let Some(d) = nearest {
+                out.push((area.id, d));
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl Planner for CmarPlanner {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn decide(
+        &mut self,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Decision, PlanError> {
+        if belief.seen_target().is_some() {
+            return Ok(Decision::new(Action::Done, "the target is in view"));
+        }
+        if let TargetSpec::Instruction(text) = &belief.target {
+            return Ok(Decision::new(
+                Action::GiveUp("instruction targets are not supported by this planner".into()),
+                format!("cannot ground `{text}`"),
+            ));
+        }
+        // A running inspect goes on with its next container.
+        if self.inspection.is_some() {
+            if let Some(d) = self.next_container(belief, oracle)? {
+                return Ok(d);
+            }
+            self.inspection = None;
+        }
+        let calls_before = self.builder.calls;
+        let g = self.builder.build(&belief.objects, &belief.topology)?;
+        self.calls += self.builder.calls - calls_before;
+        self.update_memory(belief, &g);
+        let areas = Self::open_areas(&g, belief, oracle)?;
+
+        // TR: the original area(s) first, nearest first, original containers first.
+        let originals: Vec<u32> = self
+            .originals
+            .iter()
+            .copied()
+            .filter(|&c| !Self::visited(belief, c))
+            .collect();
+        if !originals.is_empty() {
+            let original_areas: BTreeSet<usize> = originals
+                .iter()
+                .filter_map(|c| g.area_of.get(c).copied())
+                .collect();
+            if let Some(&(a, d)) = areas
+                .iter()
+                .filter(|(a, _)| original_areas.contains(a))
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+            {
+                let why = format!("the target was last seen in area {a} ({d:.1} m away)");
+                let first: Vec<u32> = originals
+                    .iter()
+                    .copied()
+                    .filter(|c| g.area_of.get(c) == Some(&a))
+                    .collect();
+                if let Some(dec) = self.start_inspection(&g, a, first, why, belief, oracle)? {
+                    self.last_graph = Some(g);
+                    return Ok(dec);
+                }
+            }
+        }
+
+        // Candidates of the macro action: areas to inspect, frontiers to explore, closed
+        // doors to open.
+        let mut cands: Vec<Cand> = Vec::new();
+        let mut actions: Vec<(Option<usize>, Action)> = Vec::new();
+        for &(a, d) in &areas {
+            let mut c = Self::area_candidate(&g, belief, a);
+            c.distance_m = Some(d);
+            cands.push(c);
+            actions.push((Some(a), Action::Inspect { instance: 0 }));
+        }
+        let room_label = |r: Option<u32>| g.room_label(r).map(str::to_string);
+        for f in belief.frontiers() {
+            if belief.blacklist.contains_point(f.centre) {
+                continue;
+            }
+            let Some(d) = Self::distance(belief, oracle, &PathGoal::Point(f.centre))? else {
+                continue;
+            };
+            let mut c = Cand::new(format!("frontier:{}", f.id), CandidateKind::Frontier, "");
+            c.room = f.room.and_then(|r| room_label(Some(r)));
+            c.distance_m = Some(d);
+            cands.push(c);
+            actions.push((None, Action::Explore { centre: f.centre }));
+        }
+        for o in belief.objects.values() {
+            let door = o.category.eq_ignore_ascii_case("door");
+            if !door || !o.openable || o.open || Self::visited(belief, o.instance) {
+                continue;
+            }
+            let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(o.instance))? else {
+                continue;
+            };
+            let mut c = Cand::new(
+                format!("door:{}", o.instance),
+                CandidateKind::Frontier,
+                "door",
+            );
+            c.distance_m = Some(d);
+            cands.push(c);
+            actions.push((
+                None,
+                Action::Open {
+                    instance: o.instance,
+                },
+            ));
+        }
+        let target = target_text(&belief.target).to_string();
+        // TR after the original areas: the Reasoner's relocation estimate for areas.
+        let relocation = belief.task == TaskKind::Tr && !self.originals.is_empty();
+        self.calls += 1;
+        let best = if relocation {
+            let original = self
+                .originals
+                .first()
+                .and_then(|c| g.area_of.get(c))
+                .map(|a| format!("area:{a}"));
+            let ranking = self
+                .reasoner
+                .relocate(&target, original.as_deref(), &cands)
+                .map_err(|e| PlanError::Failed(format!("reasoner: {e}")))?;
+            choice::pick(&cands, |c| ranking.p_of(&c.id).unwrap_or(0.0))
+        } else {
+            choice::best(self.reasoner.as_ref(), &target, &cands)?
+        };
+        let Some((i, p)) = best else {
+            self.last_graph = Some(g);
+            return Ok(Decision::new(
+                Action::GiveUp(NOTHING_LEFT.into()),
+                "no area, frontier or door left",
+            ));
+        };
+        let why = format!(
+            "{} (P {:.2}, {:.1} m) of {} candidates",
+            cands[i].id,
+            p,
+            cands[i].distance_m.unwrap_or(f64::NAN),
+            cands.len()
+        );
+        let decision = match &actions[i] {
+            (Some(a), _) => {
+                self.start_inspection(&g, *a, Vec::new(), format!("inspect {why}"), belief, oracle)?
+            }
+            (None, action) => Some(Decision::new(action.clone(), why)),
+        };
+        self.last_graph = Some(g);
+        Ok(decision.unwrap_or_else(|| {
+            Decision::new(
+                Action::GiveUp(NOTHING_LEFT.into()),
+                "the chosen area has no reachable container",
+            )
+        }))
+    }
+
+    fn usage(&self) -> Usage {
+        let a = self.reasoner.accounting();
+        Usage {
+            calls: self.calls,
+            tokens: a.prompt_tokens + a.completion_tokens,
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::oracle::TableOracle;
+    use crate::planner::tests::belief;
+    use cmar_commonsense::{
+        Accounting, Answer, AreaFunction, AreaProposal, Classified, CommonsenseError,
+        Decision as Answered, ObjectRole, Ranking, RoomLabel, Scored, Source, Task,
+    };
+    use cmar_msgs::Aabb3;
+
+    /// A fixed reasoner: the listed names are containers, every room's containers form
+    /// one storage area, and rankings follow `p` by candidate name (0.1 otherwise).
+    pub struct StubReasoner {
+        pub containers: Vec<&'static str>,
+        pub p: Vec<(&'static str, f64)>,
+    }
+
+    impl Reasoner for StubReasoner {
+        fn name(&self) -> String {
+            "stub".into()
+        }
+
+        fn decide(&self, task: &Task) -> Result<Answered, CommonsenseError> {
+            let p_of = |name: &str| {
+                self.p
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .map_or(0.1, |(_, p)| *p)
+            };
+            let answer = match task {
+                Task::Classify { names } => Answer::Classes(
+                    names
+                        .iter()
+                        .map(|n| Classified {
+                            name: n.clone(),
+                            role: if self.containers.contains(&n.as_str()) {
+                                ObjectRole::Container
+                            } else {
+                                ObjectRole::Movable
+                            },
+                        })
+                        .collect(),
+                ),
+                Task::PartitionAreas { containers, .. } => Answer::Areas(vec![AreaProposal {
+                    function: AreaFunction::Storage,
+                    reason: "all together".into(),
+                    containers: containers.iter().map(|c| c.id.clone()).collect(),
+                }]),
+                Task::Rank { candidates, .. } | Task::Relocate { candidates, .. } => {
+                    Answer::Ranking(Ranking {
+                        ranked: candidates
+                            .iter()
+                            .map(|c| Scored {
+                                id: c.id.clone(),
+                                p: p_of(&c.name),
+                            })
+                            .collect(),
+                    })
+                }
+                Task::LabelRoom { labels, .. } => Answer::RoomLabel(RoomLabel {
+                    label: labels[0].clone(),
+                    p: 1.0,
+                }),
+                Task::Satisfies { .. } => Answer::Matches(Vec::new()),
+            };
+            Ok(Answered {
+                answer,
+                source: Source::Embedded,
+            })
+        }
+
+        fn accounting(&self) -> Accounting {
+            Accounting::default()
+        }
+
+        fn reset_accounting(&self) {}
+    }
+
+    fn boxed(
+        instance: u32,
+        category: &str,
+        min: [f64; 3],
+        max: [f64; 3],
+        openable: bool,
+    ) -> ObservedObject {
+        ObservedObject {
+            instance,
+            category: category.into(),
+            bbox: Aabb3 { min, max },
+            openable,
+            open: false,
+            pixels: 0,
+            seen: false,
+        }
+    }
+
+    fn planner(reasoner: StubReasoner) -> CmarPlanner {
+        let params = cmar_node::Params::default();
+        CmarPlanner::new(
+            "cmar",
+            Arc::new(reasoner),
+            CmarOptions::from_params(&params),
+        )
+    }
+
+    #[test]
+    fn tr_inspects_the_original_container_before_any_other() {
+        // The remembered mug sat in the far cabinet (10); a nearer, more likely-looking
+        // drawer (11) stands by the robot.
+        let mut b = belief(vec![], vec![]);
+        b.task = TaskKind::Tr;
+        b.target = TargetSpec::Category("mug".into());
+        for o in [
+            boxed(10, "cabinet", [8.0, 0.0, 0.0], [9.0, 0.6, 0.9], true),
+            boxed(11, "drawer", [1.0, 0.0, 0.0], [1.5, 0.5, 0.8], true),
+            boxed(20, "mug", [8.3, 0.2, 0.3], [8.4, 0.3, 0.4], false),
+        ] {
+            b.objects.insert(o.instance, o);
+        }
+        let stub = StubReasoner {
+            containers: vec!["cabinet", "drawer"],
+            p: vec![("drawer", 0.9), ("cabinet", 0.2)],
+        };
+        let mut p = planner(stub);
+        let mut oracle = TableOracle::new()
+            .object(10, Some(9.0))
+            .object(11, Some(1.0));
+        let d = p.decide(&b, &mut oracle).unwrap();
+        assert_eq!(d.action, Action::Open { instance: 10 }, "{}", d.reason);
+        assert!(d.counts_as_step);
+        // Once it is opened (and the mug not there), the rest of the house follows.
+        b.opened.insert(10);
+        b.blacklist.add_object(10);
+        let d = p.decide(&b, &mut oracle).unwrap();
+        assert_eq!(d.action, Action::Open { instance: 11 }, "{}", d.reason);
+
+        // The same house as IOS: the likelier drawer comes first.
+        b.task = TaskKind::Ios;
+        b.opened.clear();
+        b.blacklist = Default::default();
+        let stub = StubReasoner {
+            containers: vec!["cabinet", "drawer"],
+            p: vec![("drawer", 0.9), ("cabinet", 0.2)],
+        };
+        let d = planner(stub).decide(&b, &mut oracle).unwrap();
+        assert_eq!(d.action, Action::Open { instance: 11 }, "{}", d.reason);
+    }
+
+    #[test]
+    fn an_inspect_visits_every_container_of_the_area_as_one_step() {
+        let mut b = belief(vec![], vec![]);
+        b.target = TargetSpec::Category("mug".into());
+        for o in [
+            boxed(10, "cabinet", [0.0, 0.0, 0.0], [1.0, 0.6, 0.9], true),
+            boxed(11, "drawer", [1.2, 0.0, 0.0], [1.7, 0.5, 0.8], true),
+            boxed(12, "table", [2.0, 0.0, 0.0], [3.0, 1.0, 0.75], false),
+        ] {
+            b.objects.insert(o.instance, o);
+        }
+        let stub = StubReasoner {
+            containers: vec!["cabinet", "drawer", "table"],
+            p: vec![],
+        };
+        let mut p = planner(stub);
+        let mut oracle = TableOracle::new()
+            .object(10, Some(2.0))
+            .object(11, Some(3.0))
+            .object(12, Some(4.0));
+        let mut visited = Vec::new();
+        for k in 0..3 {
+            let d = p.decide(&b, &mut oracle).unwrap();
+            assert_eq!(d.counts_as_step, k == 0, "{}", d.reason);
+            let instance = match d.action {
+                Action::Open { instance } | Action::Inspect { instance } => instance,
+                other => panic!("{other}"),
+            };
+            b.blacklist.add_object(instance);
+            visited.push(instance);
+        }
+        visited.sort_unstable();
+        assert_eq!(visited, vec![10, 11, 12]);
+        // Nothing left: no frontier either.
+        let d = p.decide(&b, &mut oracle).unwrap();
+        assert!(matches!(d.action, Action::GiveUp(_)));
+    }
+}
