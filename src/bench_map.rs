@@ -334,6 +334,7 @@ pub fn run(args: &MapBenchArgs) -> Result<()> {
     let mut count = 0usize;
     // Snapshots need the map before the frame: taken for every timed frame, kept for the
     // ones exported (chosen after the tour, so spread over it).
+    #[allow(clippy::type_complexity)] // one tuple per timed frame, local to this loop
     let mut pending: Vec<(
         usize,
         Vec<u8>,

@@ -267,14 +267,13 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
         names.join(", ")
     );
     println!(
-        "{:<30} {:<28} {}",
-        "Approach", "Voronoi graph purity ↑", "Room Classification Accuracy ↑"
+        "{:<30} {:<28} Room Classification Accuracy ↑",
+        "Approach", "Voronoi graph purity ↑"
     );
     println!(
-        "{:<30} {:<28} {}",
+        "{:<30} {:<28} -",
         "Hydra (constriction)",
-        format!("{:.3}", mean(&|r| r.constriction.0)),
-        "-"
+        format!("{:.3}", mean(&|r| r.constriction.0))
     );
     println!(
         "{:<30} {:<28} {}",

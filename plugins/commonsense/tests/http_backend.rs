@@ -216,7 +216,7 @@ fn a_recorded_run_replays_identically_with_the_server_off() {
             Reply::Content(GOOD.into())
         }
     }));
-    let tasks = vec![
+    let tasks = [
         task(),
         Task::LabelRoom {
             objects: vec!["Fridge".into(), "Pan".into()],

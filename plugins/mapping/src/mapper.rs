@@ -182,7 +182,7 @@ impl Mapper {
         self.meta
             .iter()
             .filter(|(_, (category, _))| category == DOOR_CATEGORY)
-            .filter_map(|(id, _)| self.objects.get(id).map(|b| xy(b)))
+            .filter_map(|(id, _)| self.objects.get(id).map(xy))
             .collect()
     }
 

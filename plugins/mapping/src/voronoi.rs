@@ -216,8 +216,8 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
         if !key[v] {
             continue;
         }
-        for k in 0..deg[v] as usize {
-            let u = nbr[v][k] as usize;
+        for &u in &nbr[v][..deg[v] as usize] {
+            let u = u as usize;
             if key[u] {
                 let (a, b) = (find(&mut parent, v), find(&mut parent, u));
                 if a != b {
@@ -251,8 +251,8 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
         if !key[v] {
             continue;
         }
-        for k in 0..deg[v] as usize {
-            let u = nbr[v][k] as usize;
+        for &u in &nbr[v][..deg[v] as usize] {
+            let u = u as usize;
             if key[u] || visited[u] {
                 continue;
             }
@@ -284,6 +284,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
     // Cluster ids in order of their smallest pixel.
     let mut cluster_of = vec![usize::MAX; nv];
     let mut members: Vec<Vec<usize>> = Vec::new();
+    #[allow(clippy::needless_range_loop)] // `v` is a pixel id, used beyond indexing `key`
     for v in 0..nv {
         if !key[v] {
             continue;
@@ -436,7 +437,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
                 graph.edges.push((x.min(y), x.max(y), l));
             }
         }
-        graph.edges.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        graph.edges.sort_by_key(|a| (a.0, a.1));
     }
     let clearance = Clearance {
         crop: Some(crop),

@@ -141,6 +141,19 @@ pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     ((p[0] - qx).powi(2) + (p[1] - qy).powi(2)).sqrt()
 }
 
+/// The axis-aligned bounds `(min, max)` of a polygon's vertices.
+pub fn polygon_bounds(poly: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    let mut lo = [f64::MAX; 2];
+    let mut hi = [f64::MIN; 2];
+    for p in poly {
+        for i in 0..2 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    (lo, hi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,17 +176,4 @@ mod tests {
         assert!((polygon_area(&sq) - 4.0).abs() < 1e-12);
         assert!((segment_distance([1.0, 1.0], [0.0, 0.0], [2.0, 0.0]) - 1.0).abs() < 1e-12);
     }
-}
-
-/// The axis-aligned bounds `(min, max)` of a polygon's vertices.
-pub fn polygon_bounds(poly: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
-    let mut lo = [f64::MAX; 2];
-    let mut hi = [f64::MIN; 2];
-    for p in poly {
-        for i in 0..2 {
-            lo[i] = lo[i].min(p[i]);
-            hi[i] = hi[i].max(p[i]);
-        }
-    }
-    (lo, hi)
 }

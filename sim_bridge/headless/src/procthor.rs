@@ -285,7 +285,8 @@ pub fn import_house(text: &str, index: usize, db: &AssetDb) -> Result<Scene, Imp
             .filter(|p| (p.y - min_y).abs() < 1e-6)
             .map(xy)
             .collect();
-        if floor.len() < 2 || !(max_y > min_y) {
+        // NaN heights fail too.
+        if floor.len() < 2 || max_y.partial_cmp(&min_y) != Some(std::cmp::Ordering::Greater) {
             return Err(fault(path, "needs two floor points and a height".into()));
         }
         let (a, b) = (floor[0], floor[1]);
@@ -525,7 +526,7 @@ fn settle_children(scene: &mut Scene) {
             && o.kind == ObjectKind::Movable
             && (inside_already || {
                 *k += 1;
-                *k % 2 == 0
+                (*k).is_multiple_of(2)
             });
         if into {
             let m = INSIDE_MARGIN;
