@@ -19,6 +19,8 @@ use cmar_sim::{Camera, Geometry, Scene, World};
 pub enum EvalCommand {
     /// Table II: room segmentation purity on scene files.
     Rooms(RoomsArgs),
+    /// Table I: container classification by the Reasoner against the scene files.
+    Containers(crate::eval_containers::ContainersArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -223,7 +225,10 @@ pub fn evaluate_house(scene: &Scene, params: &Params) -> Result<HouseResult> {
 const NA_CLASSIFICATION: &str = "n/a until commonsense lands";
 
 pub fn run(cmd: &EvalCommand) -> Result<()> {
-    let EvalCommand::Rooms(args) = cmd;
+    let args = match cmd {
+        EvalCommand::Rooms(args) => args,
+        EvalCommand::Containers(args) => return crate::eval_containers::run(args),
+    };
     let params = Params::load(&args.params)?;
     let mut scenes = Vec::new();
     if args.houses.is_empty() {

@@ -9,6 +9,7 @@ mod commonsense_cmd;
 mod deploy;
 mod episode;
 mod eval_cmd;
+mod eval_containers;
 mod graphs;
 mod houses;
 mod llm_gateway;

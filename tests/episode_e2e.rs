@@ -92,3 +92,24 @@ fn an_unreachable_target_ends_as_a_failure_within_the_step_limit() {
     assert!(r["steps"].as_u64().unwrap() <= 50, "{r}");
     assert_eq!(r["spl"], 0.0);
 }
+
+#[test]
+fn cmar_finds_a_fork_in_a_closed_kitchen_drawer_with_fewer_interactions_than_greedy() {
+    // The fork lies in kitchen_drawer_2 of the open-plan kitchen / dining / living zone.
+    // CMAR inspects the kitchen's storage area (the drawers, cabinets and fridge) and opens
+    // the right drawer early; Greedy opens whatever is nearest.
+    let base = ["--target", "fork", "--seed", "2"];
+    let cmar = episode(&[&base[..], &["--planner", "cmar"]].concat());
+    let greedy = episode(&[&base[..], &["--planner", "greedy"]].concat());
+    println!("cmar {cmar}\ngreedy {greedy}");
+    assert_eq!(cmar["success"], true, "{cmar}");
+    let opened: Vec<&str> = cmar["opened"]
+        .as_array()
+        .expect("opened is a list")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(opened.contains(&"kitchen_drawer_2"), "{cmar}");
+    let oi = |v: &Value| v["oi"].as_u64().expect("oi is a count");
+    assert!(oi(&cmar) < oi(&greedy), "cmar {cmar} vs greedy {greedy}");
+}

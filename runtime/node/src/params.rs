@@ -295,7 +295,7 @@ impl Default for MapParams {
     fn default() -> Self {
         Self {
             resolution: 0.05,
-            inflation: 0.10,
+            inflation: 0.05,
             obstacle_min_z: 0.05,
             obstacle_max_z: 1.2,
             segmentation: RoomSegmentation::Doors,
