@@ -85,6 +85,8 @@ pub struct CmarPlanner {
     pub changes: (u32, u32, u32),
     calls: u32,
     last_graph: Option<SceneGraph>,
+    /// A graph rebuilt since the node last took it.
+    fresh_graph: bool,
 }
 
 /// The target as a phrase for the Reasoner.
@@ -108,6 +110,7 @@ impl CmarPlanner {
             changes: (0, 0, 0),
             calls: 0,
             last_graph: None,
+            fresh_graph: false,
         }
     }
 
@@ -372,6 +375,7 @@ impl Planner for CmarPlanner {
         let g = self.builder.build(&belief.objects, &belief.topology)?;
         self.calls += self.builder.calls - calls_before;
         self.update_memory(belief, &g);
+        self.fresh_graph = true;
         let areas = Self::open_areas(&g, belief, oracle)?;
 
         // TR: the original area(s) first, nearest first, original containers first.
@@ -495,6 +499,42 @@ impl Planner for CmarPlanner {
                 "the chosen area has no reachable container",
             )
         }))
+    }
+
+    fn take_scene_graph(&mut self) -> Option<cmar_msgs::SceneGraphMsg> {
+        if !std::mem::take(&mut self.fresh_graph) {
+            return None;
+        }
+        let g = self.last_graph.as_ref()?;
+        let (moved, missing, new) = self.changes;
+        Some(cmar_msgs::SceneGraphMsg {
+            step: 0,
+            rooms: g
+                .rooms
+                .iter()
+                .map(|r| cmar_msgs::SceneGraphRoom {
+                    id: r.id,
+                    label: r.label.clone(),
+                    areas: r.areas.iter().map(|&a| a as u32).collect(),
+                })
+                .collect(),
+            areas: g
+                .areas
+                .iter()
+                .map(|a| cmar_msgs::SceneGraphArea {
+                    id: a.id as u32,
+                    room: a.room,
+                    function: a.function.clone(),
+                    reason: a.reason.clone(),
+                    containers: a.containers.clone(),
+                    others: a.others.clone(),
+                })
+                .collect(),
+            support: g.support.iter().map(|(m, c)| (*m, *c)).collect(),
+            moved,
+            missing,
+            new,
+        })
     }
 
     fn usage(&self) -> Usage {
@@ -637,6 +677,12 @@ pub(crate) mod tests {
         let d = p.decide(&b, &mut oracle).unwrap();
         assert_eq!(d.action, Action::Open { instance: 10 }, "{}", d.reason);
         assert!(d.counts_as_step);
+        // The graph goes out once per rebuild: the mug on the cabinet, one storage area.
+        let g = p.take_scene_graph().expect("a fresh scene graph");
+        assert_eq!(g.support, vec![(20, 10)]);
+        assert_eq!(g.areas.len(), 1);
+        assert_eq!(g.areas[0].containers, vec![10, 11]);
+        assert!(p.take_scene_graph().is_none());
         // Once it is opened (and the mug not there), the rest of the house follows.
         b.opened.insert(10);
         b.blacklist.add_object(10);

@@ -362,6 +362,10 @@ impl PlannerNode {
                 reason: decision.reason.clone(),
             }),
         );
+        if let Some(mut graph) = self.planner.take_scene_graph() {
+            graph.step = step;
+            ctx.publish(self.keys.f3dsg(), Msg::SceneGraph(Arc::new(graph)));
+        }
         let mut goals: VecDeque<GoalKind> = match &decision.action {
             Action::Explore { centre } => [GoalKind::Navigate {
                 target: *centre,
@@ -416,6 +420,7 @@ impl Node for PlannerNode {
             .publish(self.keys.goal())
             .publish(self.keys.task_status())
             .publish(self.keys.plan())
+            .publish(self.keys.f3dsg())
             .query(self.keys.path())
     }
 

@@ -220,6 +220,12 @@ pub trait Planner: Send {
     fn usage(&self) -> Usage {
         Usage::default()
     }
+
+    /// The scene graph the last decision was made over, once per rebuild (planners with
+    /// an F3DSG); the node publishes it on `reasoning/f3dsg`.
+    fn take_scene_graph(&mut self) -> Option<cmar_msgs::SceneGraphMsg> {
+        None
+    }
 }
 
 /// One actionable target of the baselines' action set: frontiers and closed objects.

@@ -12,6 +12,7 @@
 //! | `map/topology`               | MapTopology       | mapping                |
 //! | `map/path` (queryable)       | PathRequest → PathReply | mapping          |
 //! | `reasoning/plan`             | PlanDecision      | reasoning              |
+//! | `reasoning/f3dsg`            | SceneGraph        | reasoning              |
 //! | `actuation/goal`             | ActuationGoal     | reasoning              |
 //! | `actuation/cmd_vel`          | CmdVel            | actuation              |
 //! | `actuation/articulate`       | Articulate        | actuation              |
@@ -45,6 +46,7 @@ pub enum Schema {
     PathRequest,
     PathReply,
     PlanDecision,
+    SceneGraph,
     ActuationGoal,
     CmdVel,
     Articulate,
@@ -59,7 +61,7 @@ pub enum Schema {
 }
 
 impl Schema {
-    pub const ALL: [Schema; 20] = [
+    pub const ALL: [Schema; 21] = [
         Schema::CameraFrame,
         Schema::Odometry,
         Schema::ContainerView,
@@ -69,6 +71,7 @@ impl Schema {
         Schema::PathRequest,
         Schema::PathReply,
         Schema::PlanDecision,
+        Schema::SceneGraph,
         Schema::ActuationGoal,
         Schema::CmdVel,
         Schema::Articulate,
@@ -94,6 +97,7 @@ impl Schema {
             Schema::PathRequest => "cmar.PathRequest",
             Schema::PathReply => "cmar.PathReply",
             Schema::PlanDecision => "cmar.PlanDecision",
+            Schema::SceneGraph => "cmar.SceneGraph",
             Schema::ActuationGoal => "cmar.ActuationGoal",
             Schema::CmdVel => "cmar.CmdVel",
             Schema::Articulate => "cmar.Articulate",
@@ -160,6 +164,7 @@ const TOPICS: &[(&str, Schema)] = &[
     ("map/bev", Schema::BevMap),
     ("map/topology", Schema::MapTopology),
     ("reasoning/plan", Schema::PlanDecision),
+    ("reasoning/f3dsg", Schema::SceneGraph),
     ("actuation/goal", Schema::ActuationGoal),
     ("actuation/cmd_vel", Schema::CmdVel),
     ("actuation/articulate", Schema::Articulate),
@@ -208,6 +213,9 @@ impl Keys {
     }
     pub fn plan(&self) -> String {
         self.key("reasoning/plan")
+    }
+    pub fn f3dsg(&self) -> String {
+        self.key("reasoning/f3dsg")
     }
     pub fn goal(&self) -> String {
         self.key("actuation/goal")

@@ -366,6 +366,41 @@ pub struct PlanDecision {
     pub reason: String,
 }
 
+/// The Functional 3D Scene Graph as reasoning holds it (paper §III-A): rooms, their
+/// functional areas, the containers of each and what they carry, and the changes seen
+/// against memory. Published on `reasoning/f3dsg` whenever it was rebuilt.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SceneGraphMsg {
+    pub step: u32,
+    pub rooms: Vec<SceneGraphRoom>,
+    pub areas: Vec<SceneGraphArea>,
+    /// `(movable, container)` support pairs.
+    pub support: Vec<(u32, u32)>,
+    /// Objects seen moved, missing and new against memory so far.
+    pub moved: u32,
+    pub missing: u32,
+    pub new: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneGraphRoom {
+    /// Mapping's room id; `None` for objects whose room is not known yet.
+    pub id: Option<u32>,
+    pub label: String,
+    pub areas: Vec<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneGraphArea {
+    pub id: u32,
+    pub room: Option<u32>,
+    /// Function label; `None` for merged single-container areas.
+    pub function: Option<String>,
+    pub reason: String,
+    pub containers: Vec<u32>,
+    pub others: Vec<u32>,
+}
+
 /// Requests served by a bridge on `sim/control`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum SimControl {
