@@ -345,7 +345,7 @@ pub fn run(args: &MapBenchArgs) -> Result<()> {
     )> = Vec::new();
     let frames = map_by_tour(&scene, &params, &mut mapper, |m, t: &TourFrame<'_>| {
         count += 1;
-        if count % every != 0 {
+        if !count.is_multiple_of(every) {
             return integrate(m, t);
         }
         let before = if args.no_python {

@@ -40,8 +40,9 @@ pub struct EpisodeArgs {
     pub episode: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Planner: greedy or random.
-    #[arg(long, default_value = "greedy")]
+    /// Planner: a method id of the benchmark (cmar, cmar-no-area-opt, cmar-random-order,
+    /// cmar-greedy-order, moma-llm, moma-llm-hydra, moma-llm-f3dsg, esc, greedy, random).
+    #[arg(long, default_value = "cmar")]
     pub planner: String,
     #[arg(long, value_enum, default_value = "lockstep")]
     pub executor: Executor,

@@ -21,6 +21,8 @@ pub enum EvalCommand {
     Rooms(RoomsArgs),
     /// Table I: container classification by the Reasoner against the scene files.
     Containers(crate::eval_containers::ContainersArgs),
+    /// Independence of the worlds and the reasoner: top-receptacle agreement.
+    Overlap(crate::eval_overlap::OverlapArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -228,6 +230,7 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
     let args = match cmd {
         EvalCommand::Rooms(args) => args,
         EvalCommand::Containers(args) => return crate::eval_containers::run(args),
+        EvalCommand::Overlap(args) => return crate::eval_overlap::run(args),
     };
     let params = Params::load(&args.params)?;
     let mut scenes = Vec::new();

@@ -10,6 +10,7 @@ mod deploy;
 mod episode;
 mod eval_cmd;
 mod eval_containers;
+mod eval_overlap;
 mod graphs;
 mod houses;
 mod llm_gateway;

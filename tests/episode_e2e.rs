@@ -31,7 +31,7 @@ const METRICS: [&str; 7] = ["success", "spl", "oi", "dt", "steps", "ticks", "ope
 #[test]
 fn zenoh_and_lockstep_give_identical_metrics() {
     let _guard = serial();
-    let base = ["--target", "toothbrush", "--seed", "2"];
+    let base = ["--target", "fork", "--seed", "2", "--planner", "cmar"];
     let lock = episode(&[&base[..], &["--executor", "lockstep"]].concat());
     let zen = episode(&[&base[..], &["--executor", "zenoh"]].concat());
     for m in METRICS {
@@ -50,7 +50,7 @@ fn zenoh_and_lockstep_give_identical_metrics() {
 #[test]
 fn a_target_in_a_closed_drawer_is_found_only_by_opening_it() {
     // The sock lies inside the bedroom dresser (prismatic drawers, closed).
-    let r = episode(&["--target", "sock", "--seed", "1"]);
+    let r = episode(&["--target", "sock", "--seed", "1", "--planner", "greedy"]);
     assert_eq!(r["success"], true, "{r}");
     assert!(r["oi"].as_u64().unwrap() >= 1, "{r}");
     let opened: Vec<&str> = r["opened"]

@@ -73,7 +73,12 @@ pub enum Mode {
     },
     /// Rotate in place until facing `point`.
     Face { point: [f64; 2], tolerance: f64 },
+    /// Back straight off at a crawl (recovery from a base pressed against an obstacle).
+    Reverse,
 }
+
+/// Speed of `Mode::Reverse` (m/s).
+pub const REVERSE_SPEED: f64 = 0.15;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControlState {
@@ -178,6 +183,13 @@ fn desired(state: &mut ControlState, pose: Pose2) -> CmdVel {
             state.remaining = 0.0;
             state.arrived = true;
             stop
+        }
+        Mode::Reverse => {
+            state.arrived = false;
+            CmdVel {
+                linear: -REVERSE_SPEED,
+                angular: 0.0,
+            }
         }
         Mode::Follow {
             path,

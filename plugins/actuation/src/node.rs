@@ -24,6 +24,12 @@ pub struct Tuning {
     pub stall_replan: f64,
     /// ... and give up after this long (seconds).
     pub stall_fail: f64,
+    /// A stalled drive backs off for `recover_reverse` seconds, first after twice
+    /// `stall_replan` and then every `recover_period` seconds of stall.
+    pub recover_period: f64,
+    pub recover_reverse: f64,
+    /// Back-offs per goal before the stall is left to fail it.
+    pub max_recoveries: u32,
     /// Remaining path must shrink by this much to count as progress (metres).
     pub progress: f64,
     /// Smallest accepted arrival tolerance (metres).
@@ -46,6 +52,9 @@ impl Default for Tuning {
             replan_period: 0.5,
             stall_replan: 1.0,
             stall_fail: 12.0,
+            recover_period: 3.0,
+            recover_reverse: 0.8,
+            max_recoveries: 2,
             progress: 0.1,
             min_tolerance: 0.05,
             reach_tolerance: 0.1,
@@ -69,6 +78,10 @@ struct Drive {
     /// Odometer reading at the last progress: a base that pushes against an obstacle
     /// drives nowhere, whatever a replanned path's length says.
     odometer_mark: f64,
+    /// Backing off an obstacle until this tick, then replanning.
+    recover_until: Option<u64>,
+    /// Back-offs so far: a goal that keeps getting stuck fails.
+    recoveries: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -252,6 +265,8 @@ impl ActuationNode {
             planned: tick,
             best: f64::INFINITY,
             odometer_mark: self.odometer,
+            recover_until: None,
+            recoveries: 0,
             progress: tick,
         };
         let (job, end) = match goal.kind {
@@ -382,6 +397,31 @@ impl ActuationNode {
         let stalled = tick.saturating_sub(drive.progress);
         if stalled >= self.ticks(self.tuning.stall_fail) {
             return DriveStep::Ended(GoalState::Failed("no progress".into()));
+        }
+        // Recovery: a base stuck against a door frame or a table corner (path following
+        // cuts corners) backs off briefly, then drives a fresh path from where it is.
+        if let Some(until) = drive.recover_until {
+            if tick < until {
+                return DriveStep::Going;
+            }
+            drive.recover_until = None;
+            if let Err(reason) = self.plan(drive, tick, ctx) {
+                return DriveStep::Ended(GoalState::Failed(reason));
+            }
+            return DriveStep::Going;
+        }
+        let period = self.ticks(self.tuning.recover_period).max(1);
+        if drive.recoveries < self.tuning.max_recoveries
+            && stalled >= self.ticks(self.tuning.stall_replan) * 2
+            && (stalled - self.ticks(self.tuning.stall_replan) * 2).is_multiple_of(period)
+        {
+            drive.recoveries += 1;
+            drive.recover_until = Some(tick + self.ticks(self.tuning.recover_reverse));
+            self.control.set_mode(Mode::Reverse);
+            // The base stands still against the obstacle whatever was commanded: ramp
+            // from zero, not from the last command.
+            self.control.last = CmdVel::default();
+            return DriveStep::Going;
         }
         let due = tick.saturating_sub(drive.planned) >= self.ticks(self.tuning.replan_period);
         if due || stalled == self.ticks(self.tuning.stall_replan) {

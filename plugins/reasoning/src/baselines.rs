@@ -13,25 +13,18 @@
 use std::sync::Arc;
 
 use cmar_commonsense::{Candidate as Cand, CandidateKind, Reasoner};
-use cmar_msgs::{PathGoal, TargetSpec, TaskKind};
+use cmar_msgs::{PathGoal, TaskKind};
 
 use crate::choice;
 use crate::f3dsg::{centre_xy, GraphBuilder, SceneGraph};
 use crate::oracle::PathOracle;
-use crate::planner::{Action, Belief, Decision, PlanError, Planner, Usage, NOTHING_LEFT};
+use crate::planner::{
+    target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError, Planner, Usage,
+    NOTHING_LEFT,
+};
 
 /// Objects within this distance of a frontier describe what lies there (ESC).
 const NEAR_FRONTIER_M: f64 = 3.0;
-
-fn target_text(t: &TargetSpec) -> &str {
-    match t {
-        TargetSpec::Category(c) | TargetSpec::Instruction(c) => c,
-    }
-}
-
-fn visited(belief: &Belief, c: u32) -> bool {
-    belief.blacklist.contains_object(c) || belief.opened.contains(&c)
-}
 
 fn distance(
     belief: &Belief,
@@ -110,19 +103,6 @@ fn frontiers(
     Ok(())
 }
 
-/// The action on a container: open it when it is closed, else go and look.
-fn visit(o: &cmar_msgs::ObservedObject) -> Action {
-    if o.openable && !o.open {
-        Action::Open {
-            instance: o.instance,
-        }
-    } else {
-        Action::Inspect {
-            instance: o.instance,
-        }
-    }
-}
-
 /// ESC-Interactive.
 pub struct EscPlanner {
     builder: GraphBuilder,
@@ -182,11 +162,7 @@ impl Planner for EscPlanner {
     }
 
     fn usage(&self) -> Usage {
-        let a = self.builder.reasoner().accounting();
-        Usage {
-            calls: self.calls,
-            tokens: a.prompt_tokens + a.completion_tokens,
-        }
+        usage_of(self.calls, self.builder.reasoner().as_ref())
     }
 }
 
@@ -364,10 +340,6 @@ impl Planner for MomaPlanner {
     }
 
     fn usage(&self) -> Usage {
-        let a = self.builder.reasoner().accounting();
-        Usage {
-            calls: self.calls,
-            tokens: a.prompt_tokens + a.completion_tokens,
-        }
+        usage_of(self.calls, self.builder.reasoner().as_ref())
     }
 }

@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use cmar_commonsense::{Candidate as Cand, CandidateKind, Reasoner};
-use cmar_msgs::{ObservedObject, PathGoal, TargetSpec, TaskKind};
+use cmar_msgs::{PathGoal, TargetSpec, TaskKind};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -20,7 +20,10 @@ use crate::choice;
 use crate::container_order::{self, Remaining, Weights};
 use crate::f3dsg::{GraphBuilder, SceneGraph};
 use crate::oracle::PathOracle;
-use crate::planner::{Action, Belief, Decision, PlanError, Planner, Usage, NOTHING_LEFT};
+use crate::planner::{
+    target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError, Planner, Usage,
+    NOTHING_LEFT,
+};
 
 /// How the containers of an inspected area are ordered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,13 +92,6 @@ pub struct CmarPlanner {
     fresh_graph: bool,
 }
 
-/// The target as a phrase for the Reasoner.
-fn target_text(t: &TargetSpec) -> &str {
-    match t {
-        TargetSpec::Category(c) | TargetSpec::Instruction(c) => c,
-    }
-}
-
 impl CmarPlanner {
     pub fn new(name: &str, reasoner: Arc<dyn Reasoner>, opts: CmarOptions) -> Self {
         Self {
@@ -117,22 +113,6 @@ impl CmarPlanner {
     /// The latest scene graph, for reports.
     pub fn scene_graph(&self) -> Option<&SceneGraph> {
         self.last_graph.as_ref()
-    }
-
-    fn visited(belief: &Belief, c: u32) -> bool {
-        belief.blacklist.contains_object(c) || belief.opened.contains(&c)
-    }
-
-    fn container_action(o: &ObservedObject) -> Action {
-        if o.openable && !o.open {
-            Action::Open {
-                instance: o.instance,
-            }
-        } else {
-            Action::Inspect {
-                instance: o.instance,
-            }
-        }
     }
 
     /// Memory and change events: on the first call the belief is memory; later, a
@@ -167,7 +147,7 @@ impl CmarPlanner {
                         Some(now) if now != c && belief.objects.get(m).is_some_and(|o| o.seen) => {
                             moved += 1
                         }
-                        _ if Self::visited(belief, *c)
+                        _ if visited(belief, *c)
                             && belief.objects.get(m).is_some_and(|o| !o.seen) =>
                         {
                             missing += 1
@@ -204,7 +184,7 @@ impl CmarPlanner {
         let left = |list: &[u32]| -> Vec<u32> {
             list.iter()
                 .copied()
-                .filter(|&c| !Self::visited(belief, c) && belief.objects.contains_key(&c))
+                .filter(|&c| !visited(belief, c) && belief.objects.contains_key(&c))
                 .collect()
         };
         let first = left(&insp.first);
@@ -266,7 +246,7 @@ impl CmarPlanner {
         let o = &belief.objects[&c];
         Ok(Some(
             Decision::new(
-                Self::container_action(o),
+                visit(o),
                 format!(
                     "inspect area {}: {} {c} next ({} left, {:?} order)",
                     insp.area,
@@ -330,7 +310,7 @@ impl CmarPlanner {
         for area in &g.areas {
             let mut nearest: Option<f64> = None;
             for &c in &area.containers {
-                if Self::visited(belief, c) {
+                if visited(belief, c) {
                     continue;
                 }
                 if let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(c))? {
@@ -383,7 +363,7 @@ impl Planner for CmarPlanner {
             .originals
             .iter()
             .copied()
-            .filter(|&c| !Self::visited(belief, c))
+            .filter(|&c| !visited(belief, c))
             .collect();
         if !originals.is_empty() {
             let original_areas: BTreeSet<usize> = originals
@@ -434,7 +414,7 @@ impl Planner for CmarPlanner {
         }
         for o in belief.objects.values() {
             let door = o.category.eq_ignore_ascii_case("door");
-            if !door || !o.openable || o.open || Self::visited(belief, o.instance) {
+            if !door || !o.openable || o.open || visited(belief, o.instance) {
                 continue;
             }
             let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(o.instance))? else {
@@ -538,11 +518,7 @@ impl Planner for CmarPlanner {
     }
 
     fn usage(&self) -> Usage {
-        let a = self.reasoner.accounting();
-        Usage {
-            calls: self.calls,
-            tokens: a.prompt_tokens + a.completion_tokens,
-        }
+        usage_of(self.calls, self.reasoner.as_ref())
     }
 }
 
@@ -555,7 +531,7 @@ pub(crate) mod tests {
         Accounting, Answer, AreaFunction, AreaProposal, Classified, CommonsenseError,
         Decision as Answered, ObjectRole, Ranking, RoomLabel, Scored, Source, Task,
     };
-    use cmar_msgs::Aabb3;
+    use cmar_msgs::{Aabb3, ObservedObject};
 
     /// A fixed reasoner: the listed names are containers, every room's containers form
     /// one storage area, and rankings follow `p` by candidate name (0.1 otherwise).

@@ -190,6 +190,40 @@ impl Belief {
     }
 }
 
+/// The target as a phrase for a Reasoner.
+pub fn target_text(t: &TargetSpec) -> &str {
+    match t {
+        TargetSpec::Category(c) | TargetSpec::Instruction(c) => c,
+    }
+}
+
+/// Whether this task already opened, inspected or failed at object `c`.
+pub fn visited(belief: &Belief, c: u32) -> bool {
+    belief.blacklist.contains_object(c) || belief.opened.contains(&c)
+}
+
+/// The action on a container: open it when it is closed, else go and look.
+pub fn visit(o: &ObservedObject) -> Action {
+    if o.openable && !o.open {
+        Action::Open {
+            instance: o.instance,
+        }
+    } else {
+        Action::Inspect {
+            instance: o.instance,
+        }
+    }
+}
+
+/// A planner's usage: its own question count and the backend's tokens.
+pub fn usage_of(calls: u32, reasoner: &dyn cmar_commonsense::Reasoner) -> Usage {
+    let a = reasoner.accounting();
+    Usage {
+        calls,
+        tokens: a.prompt_tokens + a.completion_tokens,
+    }
+}
+
 /// What a planner spent on reasoners, for `TaskStatus`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Usage {

@@ -94,6 +94,11 @@ pub fn category_of(object_type: &str) -> String {
     out
 }
 
+/// Every cmar furniture category that is a receptacle, with its ProcTHOR type.
+pub fn receptacle_categories() -> &'static [(&'static str, &'static str)] {
+    RECEPTACLE_TYPES
+}
+
 /// The ProcTHOR receptacle type of a cmar furniture category.
 pub fn receptacle_type(category: &str) -> Option<&'static str> {
     RECEPTACLE_TYPES

@@ -95,7 +95,10 @@ fn start_for(
         let ep = Episode::ios(scene.clone(), target, rng.gen(), &params.fetch).ok()?;
         // A start within reach of a target (through a wall) is no search at all.
         let far = ep.shortest_path(&params.fetch).is_some_and(|l| l > 0.0);
-        if far && !visible_after_turn(&ep.scene, ep.start, target, params) {
+        // The planning grid is coarser than the sim's footprint test: check both.
+        let free = !World::new(ep.scene.clone(), ep.start, &params.fetch, &params.sim)
+            .collides_at(ep.start.xy());
+        if far && free && !visible_after_turn(&ep.scene, ep.start, target, params) {
             return Some(ep);
         }
     }

@@ -115,7 +115,17 @@ class PhysicsWorld:
         vfov = math.degrees(2.0 * math.atan(0.5 * h / fx))
         # The far plane a little beyond max depth: depth past it is cut to 0 below.
         self.far = camera["max_depth"] * 1.2
-        self.projection = p.computeProjectionMatrixFOV(vfov, w / h, NEAR, self.far, physicsClientId=self.client)
+        projection = list(p.computeProjectionMatrixFOV(vfov, w / h, NEAR, self.far, physicsClientId=self.client))
+        # A frame promises the pinhole convention of `CameraFrame` (and of perception's
+        # and mapping's back-projection): pixel (u, v) is the ray through (u + 0.5, v + 0.5).
+        # The TinyRenderer samples pixel (u, v) at (u, v + 1) instead, half a pixel left of
+        # and below the centre, so shift the principal point by half a pixel in each axis
+        # (1/w and 1/h in normalised device coordinates; entries 8 and 9 of the
+        # column-major matrix are its x and y offsets). Without it a thin edge seen in
+        # the top row - a wall cabinet's underside across a room - is lost.
+        projection[8] += 1.0 / w
+        projection[9] += 1.0 / h
+        self.projection = projection
 
     def close(self):
         if p.isConnected(self.client):

@@ -45,11 +45,11 @@ def cmar(*args, timeout=EPISODE_TIMEOUT):
 
 
 def pybullet(target, seed):
-    return cmar("up", "--bridge", "pybullet", "--target", target, "--seed", str(seed), "--json")
+    return cmar("up", "--bridge", "pybullet", "--target", target, "--seed", str(seed), "--planner", "greedy", "--json")
 
 
 def headless(target, seed):
-    return cmar("episode", "--executor", "zenoh", "--target", target, "--seed", str(seed), "--json")
+    return cmar("episode", "--executor", "zenoh", "--target", target, "--seed", str(seed), "--planner", "greedy", "--json")
 
 
 def camera_rate(stderr):

@@ -80,6 +80,27 @@ def test_depth_is_metric_along_the_optical_axis(params, house):
     c.close()
 
 
+def test_pixels_are_sampled_at_their_centres_as_the_intrinsics_say(core, params):
+    # Perception and mapping back-project pixel (u, v) through (u + 0.5, v + 0.5); a
+    # renderer sampling elsewhere shifts every point (and loses one-row edges). On the
+    # flat floor the depth of row v is h / (sin(tilt) + y cos(tilt)), y = (v + 0.5 - cy) / fy:
+    # half a pixel off would be ~7 mm at the bottom row.
+    out, _ = core.on_tick()
+    frame = outputs_by_schema(out)["CameraFrame"][0]
+    w, h = params["camera"]["width"], params["camera"]["height"]
+    k = frame["intrinsics"]
+    seg = frame["segmentation"].reshape(h, w)
+    depth = frame["depth"].reshape(h, w)
+    floor = core.run.world.ids.floor()
+    height = frame["camera_pose"]["translation"][2]
+    tilt = math.radians(params["camera"]["tilt_deg"])
+    for v in (h - 1, h - 20, h - 40):
+        u = w // 2
+        assert seg[v, u] == floor
+        y = (v + 0.5 - k["cy"]) / k["fy"]
+        assert depth[v, u] == pytest.approx(height / (math.sin(tilt) + y * math.cos(tilt)), abs=0.002)
+
+
 def test_the_drive_obeys_the_fetch_limits_and_stops_at_walls(core, params):
     core.on_tick()
     f, dt = params["fetch"], params["sim"]["dt"]
