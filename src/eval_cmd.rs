@@ -224,7 +224,8 @@ pub fn evaluate_house(scene: &Scene, params: &Params) -> Result<HouseResult> {
     })
 }
 
-const NA_CLASSIFICATION: &str = "n/a until commonsense lands";
+/// Columns this command does not compute yet.
+const NA_CLASSIFICATION: &str = "not evaluated yet";
 
 pub fn run(cmd: &EvalCommand) -> Result<()> {
     let args = match cmd {
@@ -291,7 +292,7 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
     );
     println!(
         "{:<30} {:<28} {}",
-        "Ours (CMAR area layer)", "n/a until reasoning lands", NA_CLASSIFICATION
+        "Ours (CMAR area layer)", "not built yet", NA_CLASSIFICATION
     );
     println!("paper: Hydra 0.562 / -, MoMa-LLM 0.615 / 0.276, Ours 0.911 / 0.593");
     Ok(())

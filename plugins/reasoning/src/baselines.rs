@@ -19,28 +19,18 @@ use crate::choice;
 use crate::f3dsg::{centre_xy, GraphBuilder, SceneGraph};
 use crate::oracle::PathOracle;
 use crate::planner::{
-    target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError, Planner, Usage,
-    NOTHING_LEFT,
+    path_from_robot, target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError,
+    Planner, Usage, NOTHING_LEFT,
 };
 
 /// Objects within this distance of a frontier describe what lies there (ESC).
 const NEAR_FRONTIER_M: f64 = 3.0;
 
-fn distance(
-    belief: &Belief,
-    oracle: &mut dyn PathOracle,
-    goal: &PathGoal,
-) -> Result<Option<f64>, PlanError> {
-    Ok(oracle
-        .length(belief.robot.xy(), goal)?
-        .filter(|l| l.is_finite()))
-}
-
 /// The candidates of one decision and the action each one stands for.
 #[derive(Default)]
-struct Menu {
-    cands: Vec<Cand>,
-    actions: Vec<Action>,
+pub(crate) struct Menu {
+    pub(crate) cands: Vec<Cand>,
+    pub(crate) actions: Vec<Action>,
 }
 
 impl Menu {
@@ -79,7 +69,7 @@ fn frontiers(
         if belief.blacklist.contains_point(f.centre) {
             continue;
         }
-        let Some(d) = distance(belief, oracle, &PathGoal::Point(f.centre))? else {
+        let Some(d) = path_from_robot(belief, oracle, &PathGoal::Point(f.centre))? else {
             continue;
         };
         let mut c = Cand::new(format!("frontier:{}", f.id), CandidateKind::Frontier, "");
@@ -99,6 +89,31 @@ fn frontiers(
         }
         c.distance_m = Some(d);
         menu.push(c, Action::Explore { centre: f.centre });
+    }
+    Ok(())
+}
+
+/// open(door): every closed door not yet tried, with its path distance.
+pub(crate) fn doors(
+    belief: &Belief,
+    oracle: &mut dyn PathOracle,
+    menu: &mut Menu,
+) -> Result<(), PlanError> {
+    for o in belief.objects.values() {
+        let door = o.category.eq_ignore_ascii_case("door");
+        if !door || !o.openable || o.open || visited(belief, o.instance) {
+            continue;
+        }
+        let Some(d) = path_from_robot(belief, oracle, &PathGoal::Object(o.instance))? else {
+            continue;
+        };
+        let mut c = Cand::new(
+            format!("door:{}", o.instance),
+            CandidateKind::Frontier,
+            "door",
+        );
+        c.distance_m = Some(d);
+        menu.push(c, visit(o));
     }
     Ok(())
 }
@@ -141,7 +156,7 @@ impl Planner for EscPlanner {
             if !o.openable || o.open || visited(belief, o.instance) {
                 continue;
             }
-            let Some(d) = distance(belief, oracle, &PathGoal::Object(o.instance))? else {
+            let Some(d) = path_from_robot(belief, oracle, &PathGoal::Object(o.instance))? else {
                 continue;
             };
             let mut c = Cand::new(
@@ -288,7 +303,7 @@ impl Planner for MomaPlanner {
                 continue;
             }
             let o = &belief.objects[&ci];
-            let Some(d) = distance(belief, oracle, &PathGoal::Object(ci))? else {
+            let Some(d) = path_from_robot(belief, oracle, &PathGoal::Object(ci))? else {
                 continue;
             };
             let mut c = Cand::new(
@@ -313,26 +328,7 @@ impl Planner for MomaPlanner {
             c.distance_m = Some(d);
             menu.push(c, visit(o));
         }
-        // open(door).
-        for o in belief.objects.values() {
-            if !o.category.eq_ignore_ascii_case("door")
-                || !o.openable
-                || o.open
-                || visited(belief, o.instance)
-            {
-                continue;
-            }
-            let Some(d) = distance(belief, oracle, &PathGoal::Object(o.instance))? else {
-                continue;
-            };
-            let mut c = Cand::new(
-                format!("door:{}", o.instance),
-                CandidateKind::Frontier,
-                "door",
-            );
-            c.distance_m = Some(d);
-            menu.push(c, visit(o));
-        }
+        doors(belief, oracle, &mut menu)?;
         menu.choose(
             self.builder.reasoner().as_ref(),
             target_text(&belief.target),

@@ -16,13 +16,14 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::baselines::{doors, Menu};
 use crate::choice;
 use crate::container_order::{self, Remaining, Weights};
 use crate::f3dsg::{GraphBuilder, SceneGraph};
 use crate::oracle::PathOracle;
 use crate::planner::{
-    target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError, Planner, Usage,
-    NOTHING_LEFT,
+    path_from_robot, target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError,
+    Planner, Usage, NOTHING_LEFT,
 };
 
 /// How the containers of an inspected area are ordered.
@@ -161,17 +162,6 @@ impl CmarPlanner {
         }
     }
 
-    /// Path length from the robot to an object, `None` when unreachable.
-    fn distance(
-        belief: &Belief,
-        oracle: &mut dyn PathOracle,
-        goal: &PathGoal,
-    ) -> Result<Option<f64>, PlanError> {
-        Ok(oracle
-            .length(belief.robot.xy(), goal)?
-            .filter(|l| l.is_finite()))
-    }
-
     /// The next container of the running inspection, by the configured order.
     fn next_container(
         &mut self,
@@ -195,7 +185,7 @@ impl CmarPlanner {
         };
         let mut reachable = Vec::new();
         for c in pool {
-            if let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(c))? {
+            if let Some(d) = path_from_robot(belief, oracle, &PathGoal::Object(c))? {
                 reachable.push((c, d));
             }
         }
@@ -313,7 +303,7 @@ impl CmarPlanner {
                 if visited(belief, c) {
                     continue;
                 }
-                if let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(c))? {
+                if let Some(d) = path_from_robot(belief, oracle, &PathGoal::Object(c))? {
                     nearest = Some(nearest.map_or(d, |n: f64| n.min(d)));
                 }
             }
@@ -403,7 +393,7 @@ impl Planner for CmarPlanner {
             if belief.blacklist.contains_point(f.centre) {
                 continue;
             }
-            let Some(d) = Self::distance(belief, oracle, &PathGoal::Point(f.centre))? else {
+            let Some(d) = path_from_robot(belief, oracle, &PathGoal::Point(f.centre))? else {
                 continue;
             };
             let mut c = Cand::new(format!("frontier:{}", f.id), CandidateKind::Frontier, "");
@@ -412,27 +402,11 @@ impl Planner for CmarPlanner {
             cands.push(c);
             actions.push((None, Action::Explore { centre: f.centre }));
         }
-        for o in belief.objects.values() {
-            let door = o.category.eq_ignore_ascii_case("door");
-            if !door || !o.openable || o.open || visited(belief, o.instance) {
-                continue;
-            }
-            let Some(d) = Self::distance(belief, oracle, &PathGoal::Object(o.instance))? else {
-                continue;
-            };
-            let mut c = Cand::new(
-                format!("door:{}", o.instance),
-                CandidateKind::Frontier,
-                "door",
-            );
-            c.distance_m = Some(d);
+        let mut closed = Menu::default();
+        doors(belief, oracle, &mut closed)?;
+        for (c, a) in closed.cands.into_iter().zip(closed.actions) {
             cands.push(c);
-            actions.push((
-                None,
-                Action::Open {
-                    instance: o.instance,
-                },
-            ));
+            actions.push((None, a));
         }
         let target = target_text(&belief.target).to_string();
         // TR after the original areas: the Reasoner's relocation estimate for areas.

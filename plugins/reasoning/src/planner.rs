@@ -215,6 +215,17 @@ pub fn visit(o: &ObservedObject) -> Action {
     }
 }
 
+/// A* length from the robot to `goal`; `None` when unreachable on the current map.
+pub fn path_from_robot(
+    belief: &Belief,
+    oracle: &mut dyn PathOracle,
+    goal: &PathGoal,
+) -> Result<Option<f64>, PlanError> {
+    Ok(oracle
+        .length(belief.robot.xy(), goal)?
+        .filter(|l| l.is_finite()))
+}
+
 /// A planner's usage: its own question count and the backend's tokens.
 pub fn usage_of(calls: u32, reasoner: &dyn cmar_commonsense::Reasoner) -> Usage {
     let a = reasoner.accounting();
