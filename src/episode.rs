@@ -38,6 +38,17 @@ pub struct EpisodeArgs {
     /// An episode file instead of --scene/--target/--seed.
     #[arg(long)]
     pub episode: Option<PathBuf>,
+    /// An open-vocabulary instruction instead of --target ("I am thirsty, find me a
+    /// drink"): success is seeing any object that satisfies it.
+    #[arg(long, conflicts_with = "episode")]
+    pub instruction: Option<String>,
+    /// The categories that satisfy --instruction (ground truth for the sim's success
+    /// rule); by default looked up in --instructions.
+    #[arg(long, value_delimiter = ',', requires = "instruction")]
+    pub accept: Vec<String>,
+    /// The ground-truth table of known instructions.
+    #[arg(long, default_value = "config/instructions.toml")]
+    pub instructions: PathBuf,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Planner: a method id of the benchmark (cmar, cmar-no-area-opt, cmar-random-order,
@@ -141,7 +152,24 @@ pub(crate) fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episod
         Some(path) => Ok(Episode::load(path)?),
         None => {
             let scene = Scene::load(&args.scene)?;
-            Ok(Episode::ios(scene, &args.target, args.seed, &params.fetch)?)
+            let Some(text) = &args.instruction else {
+                return Ok(Episode::ios(scene, &args.target, args.seed, &params.fetch)?);
+            };
+            let accepted = crate::instructions::accepted(text, &args.accept, &args.instructions)?;
+            // The start is drawn away from the first accepted category in the scene.
+            let first = accepted
+                .iter()
+                .find(|c| scene.objects.iter().any(|o| &o.category == *c))
+                .cloned()
+                .ok_or_else(|| {
+                    anyhow!(
+                        "no object satisfying `{text}` ({}) is in {}",
+                        accepted.join(", "),
+                        args.scene.display()
+                    )
+                })?;
+            let ep = Episode::ios(scene, &first, args.seed, &params.fetch)?;
+            Ok(ep.with_instruction(text, &accepted)?)
         }
     }
 }
@@ -406,14 +434,16 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&outcome)?);
     } else {
+        let asked = match &episode.instruction {
+            Some(text) => format!(
+                "instruction {text:?} (accepts {})",
+                episode.accepted().join(", ")
+            ),
+            None => format!("target {:?}", episode.target),
+        };
         println!(
-            "{} target {:?} from ({:.2}, {:.2}) with {} over {:?}",
-            episode.scene.name,
-            episode.target,
-            episode.start.x,
-            episode.start.y,
-            args.planner,
-            executor
+            "{} {asked} from ({:.2}, {:.2}) with {} over {:?}",
+            episode.scene.name, episode.start.x, episode.start.y, args.planner, executor
         );
         println!("{}", outcome.line());
     }

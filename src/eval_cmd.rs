@@ -1,17 +1,23 @@
 //! `cmar eval rooms`: Table II of the paper — Voronoi graph purity (Eq. 4) of the
-//! door-based (MoMa-LLM) and constriction-based (Hydra) room segmentations against the
-//! scene's ground-truth rooms. The map is built the way the robot builds it: frames the
-//! head camera renders on a tour of the house (a full turn at every room's centre and on
-//! both sides of every door, all doors open) go through perception and mapping.
+//! door-based (MoMa-LLM), constriction-based (Hydra) and CMAR's area-refined room
+//! segmentations against the scene's ground-truth rooms, and room classification
+//! accuracy of the labelled ones (eval_segments.rs). The map is built the way the robot
+//! builds it: frames the head camera renders on a tour of the house (a full turn at every
+//! room's centre and on both sides of every door, all doors open) go through perception
+//! and mapping; the F3DSG is built from what perception reported.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
+use cmar_commonsense::Reasoner;
 use cmar_mapping::rooms::{by_constriction, by_doors, Segmentation};
 use cmar_mapping::{MapConfig, Mapper, VoronoiGraph};
-use cmar_msgs::Pose2;
+use cmar_msgs::{ObservedObject, Pose2};
 use cmar_node::Params;
 use cmar_perception::{Perception, SeenRule};
+use cmar_reasoning::f3dsg::GraphBuilder;
 use cmar_sim::geom2::point_in_polygon;
 use cmar_sim::{Camera, Geometry, Scene, World};
 
@@ -27,9 +33,10 @@ pub enum EvalCommand {
 
 #[derive(clap::Args, Debug)]
 pub struct RoomsArgs {
-    /// Scene files (JSON) to evaluate; the fixture house when none is given.
-    #[arg(long, num_args = 1..)]
-    pub houses: Vec<PathBuf>,
+    /// Houses: `train`, `test`, `procthor` (the splits of `[splits]`), a `.jsonl.gz` of
+    /// ProcTHOR houses or scene files (JSON); the fixture house when none is given.
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    pub houses: Vec<String>,
     /// Algorithm parameters (TOML).
     #[arg(long, default_value = "config/cmar.toml")]
     pub params: PathBuf,
@@ -198,12 +205,26 @@ pub struct HouseResult {
     pub nodes: usize,
     pub doors: (f64, usize, usize),
     pub constriction: (f64, usize, usize),
+    pub refined: (f64, usize, usize),
+    /// Room classification accuracy of the door-rooms and of the refined segments.
+    pub doors_accuracy: f64,
+    pub refined_accuracy: f64,
 }
 
-/// Tours one house and scores both segmentations on the same graph.
-pub fn evaluate_house(scene: &Scene, params: &Params) -> Result<HouseResult> {
+/// Tours one house and scores every segmentation on the same graph.
+pub fn evaluate_house(
+    scene: &Scene,
+    params: &Params,
+    reasoner: &Arc<dyn Reasoner>,
+) -> Result<HouseResult> {
     let mut mapper = Mapper::new(MapConfig::from_params(params));
-    let frames = map_by_tour(scene, params, &mut mapper, integrate)?;
+    let mut objects: BTreeMap<u32, ObservedObject> = BTreeMap::new();
+    let frames = map_by_tour(scene, params, &mut mapper, |m, t| {
+        for o in &t.objects.objects {
+            objects.insert(o.instance, o.clone());
+        }
+        integrate(m, t)
+    })?;
     let doors = mapper.doors();
     let topo = mapper
         .rebuild_topology()
@@ -213,6 +234,18 @@ pub fn evaluate_house(scene: &Scene, params: &Params) -> Result<HouseResult> {
     let c = by_constriction(g);
     let (pd, nd) = purity(g, &d, scene);
     let (pc, nc) = purity(g, &c, scene);
+    // The F3DSG over the door-rooms, as CMAR builds it, with open layouts subdivided.
+    let mut door_topology = topo.to_msg(0.0, Vec::new(), 0.0);
+    for (n, r) in door_topology.nodes.iter_mut().zip(&d.room_of) {
+        n.room = *r;
+    }
+    let graph = GraphBuilder::new(reasoner.clone(), true, params.cmar.sigma)
+        .open_layouts(params.cmar.open_layout_containers)
+        .build(&objects, &door_topology)
+        .map_err(|e| anyhow::anyhow!("building the F3DSG: {e}"))?;
+    let labelled_doors = crate::eval_segments::door_rooms(&d, &graph);
+    let refined = crate::eval_segments::area_refined(g, &d, &graph, &objects);
+    let (pr, nr) = purity(g, &refined.seg, scene);
     Ok(HouseResult {
         name: scene.name.clone(),
         frames,
@@ -221,11 +254,11 @@ pub fn evaluate_house(scene: &Scene, params: &Params) -> Result<HouseResult> {
         nodes: g.nodes.len(),
         doors: (pd, d.rooms, nd),
         constriction: (pc, c.rooms, nc),
+        refined: (pr, refined.seg.rooms, nr),
+        doors_accuracy: crate::eval_segments::classification_accuracy(g, &labelled_doors, scene),
+        refined_accuracy: crate::eval_segments::classification_accuracy(g, &refined, scene),
     })
 }
-
-/// Columns this command does not compute yet.
-const NA_CLASSIFICATION: &str = "not evaluated yet";
 
 pub fn run(cmd: &EvalCommand) -> Result<()> {
     let args = match cmd {
@@ -234,25 +267,33 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
         EvalCommand::Overlap(args) => return crate::eval_overlap::run(args),
     };
     let params = Params::load(&args.params)?;
-    let mut scenes = Vec::new();
-    if args.houses.is_empty() {
-        scenes.push(cmar_sim::fixture_house()?);
-    }
-    for path in &args.houses {
-        scenes.push(Scene::load(path)?);
-    }
+    let scenes = if args.houses.is_empty() {
+        vec![cmar_sim::fixture_house()?]
+    } else {
+        crate::houses::resolve(&args.houses, &params)?
+    };
+    let reasoner = crate::graphs::build_reasoner(&params, None)?;
     let mut results = Vec::new();
     for scene in &scenes {
-        results.push(evaluate_house(scene, &params).with_context(|| scene.name.clone())?);
+        results
+            .push(evaluate_house(scene, &params, &reasoner).with_context(|| scene.name.clone())?);
     }
     if args.verbose || results.len() > 1 {
         println!(
-            "{:<24} {:>6} {:>4} {:>5} {:>6} {:>14} {:>14}",
-            "house", "frames", "GT", "doors", "nodes", "doors p/rooms", "constr p/rooms"
+            "{:<24} {:>6} {:>4} {:>5} {:>6} {:>14} {:>14} {:>14} {:>9}",
+            "house",
+            "frames",
+            "GT",
+            "doors",
+            "nodes",
+            "doors p/rooms",
+            "constr p/rooms",
+            "CMAR p/rooms",
+            "acc d/C"
         );
         for r in &results {
             println!(
-                "{:<24} {:>6} {:>4} {:>5} {:>6} {:>8.3}/{:<5} {:>8.3}/{:<5}",
+                "{:<24} {:>6} {:>4} {:>5} {:>6} {:>8.3}/{:<5} {:>8.3}/{:<5} {:>8.3}/{:<5} {:.2}/{:.2}",
                 r.name,
                 r.frames,
                 r.gt_rooms,
@@ -261,7 +302,11 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
                 r.doors.0,
                 r.doors.1,
                 r.constriction.0,
-                r.constriction.1
+                r.constriction.1,
+                r.refined.0,
+                r.refined.1,
+                r.doors_accuracy,
+                r.refined_accuracy
             );
         }
         println!();
@@ -285,14 +330,21 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
         format!("{:.3}", mean(&|r| r.constriction.0))
     );
     println!(
-        "{:<30} {:<28} {}",
+        "{:<30} {:<28} {:.3}",
         "MoMa-LLM (doors)",
         format!("{:.3}", mean(&|r| r.doors.0)),
-        NA_CLASSIFICATION
+        mean(&|r| r.doors_accuracy)
     );
     println!(
-        "{:<30} {:<28} {}",
-        "Ours (CMAR area layer)", "not built yet", NA_CLASSIFICATION
+        "{:<30} {:<28} {:.3}",
+        "Ours (CMAR area-refined)",
+        format!("{:.3}", mean(&|r| r.refined.0)),
+        mean(&|r| r.refined_accuracy)
+    );
+    println!(
+        "(room labels: commonsense backend `{}`; accuracy = share of graph nodes whose \
+         segment label is the type of the ground-truth room they lie in)",
+        reasoner.name()
     );
     println!("paper: Hydra 0.562 / -, MoMa-LLM 0.615 / 0.276, Ours 0.911 / 0.593");
     Ok(())

@@ -64,14 +64,16 @@ pub fn reasoner_for(
     if !needs_reasoner(planner) {
         return Ok(None);
     }
+    build_reasoner(params, net).map(Some)
+}
+
+/// The Reasoner of `commonsense.backend`, whatever the planner.
+pub fn build_reasoner(params: &Params, net: Option<&crate::NetArgs>) -> Result<Arc<dyn Reasoner>> {
     let gateway = match (params.commonsense.backend.as_str(), net) {
         ("gateway", Some(net)) => Some(crate::llm_gateway::robot_client(net, params)?),
         _ => None,
     };
-    Ok(Some(cmar_commonsense::from_params(
-        &params.commonsense,
-        gateway,
-    )?))
+    Ok(cmar_commonsense::from_params(&params.commonsense, gateway)?)
 }
 
 /// The parameters a method runs with: MoMa-LLM w/ Hydra maps with constriction-based
@@ -96,6 +98,13 @@ pub fn robot_nodes(
         Some(r) => Some(r),
         None => reasoner_for(planner, params, None)?,
     };
+    // An instruction is grounded by a Reasoner whatever the planner (question (f)).
+    let instruction = episode.as_ref().is_some_and(|e| e.instruction.is_some());
+    let grounding = match &reasoner {
+        Some(r) => Some(r.clone()),
+        None if instruction => Some(build_reasoner(params, None)?),
+        None => None,
+    };
     let sim = match episode {
         Some(ep) => SimNode::with_episode(params.clone(), ep)?,
         None => SimNode::new(params.clone())?,
@@ -104,13 +113,27 @@ pub fn robot_nodes(
         Box::new(sim),
         Box::new(PerceptionNode::new(keys, params)),
         Box::new(MappingNode::new(keys, params)),
-        Box::new(PlannerNode::new(
-            keys.clone(),
-            params,
-            planner_by_name(planner, params, reasoner)?,
-        )),
+        Box::new(planner_node(keys, params, planner, reasoner, grounding)?),
         Box::new(ActuationNode::new(keys.clone(), params)),
     ])
+}
+
+fn planner_node(
+    keys: &Keys,
+    params: &Params,
+    planner: &str,
+    reasoner: Option<Arc<dyn Reasoner>>,
+    grounding: Option<Arc<dyn Reasoner>>,
+) -> Result<PlannerNode> {
+    let node = PlannerNode::new(
+        keys.clone(),
+        params,
+        planner_by_name(planner, params, reasoner)?,
+    );
+    Ok(match grounding {
+        Some(r) => node.with_grounding(r),
+        None => node,
+    })
 }
 
 pub fn build(

@@ -11,8 +11,10 @@ mod episode;
 mod eval_cmd;
 mod eval_containers;
 mod eval_overlap;
+mod eval_segments;
 mod graphs;
 mod houses;
+mod instructions;
 mod llm_gateway;
 mod scene_cmd;
 

@@ -1,6 +1,7 @@
 //! Whole-robot episodes through the real binary: the same seeded episode gives identical
 //! metrics under lockstep and over zenoh; a target inside a closed drawer is found only
-//! by opening it; an unreachable target ends cleanly as a failure.
+//! by opening it; an unreachable target ends cleanly as a failure; an open-vocabulary
+//! instruction is grounded and met.
 
 mod common;
 
@@ -24,6 +25,14 @@ fn episode(args: &[&str]) -> Value {
     );
     serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+/// Scene ids of what the episode opened.
+fn opened(r: &Value) -> Vec<&str> {
+    r["opened"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str()).collect())
+        .unwrap_or_default()
 }
 
 const METRICS: [&str; 7] = ["success", "spl", "oi", "dt", "steps", "ticks", "opened"];
@@ -53,12 +62,7 @@ fn a_target_in_a_closed_drawer_is_found_only_by_opening_it() {
     let r = episode(&["--target", "sock", "--seed", "1", "--planner", "greedy"]);
     assert_eq!(r["success"], true, "{r}");
     assert!(r["oi"].as_u64().unwrap() >= 1, "{r}");
-    let opened: Vec<&str> = r["opened"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|v| v.as_str())
-        .collect();
+    let opened = opened(&r);
     assert!(
         opened.contains(&"dresser"),
         "found without opening the dresser: {r}"
@@ -112,4 +116,26 @@ fn cmar_finds_a_fork_in_a_closed_kitchen_drawer_with_fewer_interactions_than_gre
     assert!(opened.contains(&"kitchen_drawer_2"), "{cmar}");
     let oi = |v: &Value| v["oi"].as_u64().expect("oi is a count");
     assert!(oi(&cmar) < oi(&greedy), "cmar {cmar} vs greedy {greedy}");
+}
+
+#[test]
+fn an_instruction_is_met_by_any_object_that_satisfies_it() {
+    // Food in the fixture: the cereal inside the closed kitchen cabinet, the apple on the
+    // counter (which MiniLM reads as the brand, so the robot does not accept it).
+    let ask = "I am hungry, find me some food";
+    for planner in ["cmar", "greedy"] {
+        let r = episode(&["--instruction", ask, "--seed", "2", "--planner", planner]);
+        assert_eq!(r["success"], true, "{planner}: {r}");
+        let opened = opened(&r);
+        assert!(opened.contains(&"kitchen_cabinet"), "{planner}: {r}");
+    }
+    // Not in config/instructions.toml and no --accept: refused, naming the fix.
+    let out = Command::new(env!("CARGO_BIN_EXE_cmar"))
+        .current_dir(repo())
+        .args(["episode", "--instruction", "bring me a pen", "--json"])
+        .output()
+        .expect("cmar runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--accept"), "{err}");
 }

@@ -400,6 +400,8 @@ mod tests {
                 prior: None,
                 change: None,
                 shortest_path: None,
+                instruction: None,
+                accept: Vec::new(),
             },
         };
         let done = TaskState::Done { instance: Some(1) };

@@ -12,6 +12,7 @@ use cmar_node::params::CommonsenseParams;
 use crate::areas::{self, PROTOTYPES};
 use crate::embed::{cosine, Embeddings};
 use crate::error::{CommonsenseError, Result};
+use crate::needs;
 use crate::normalize::{self, phrase, ReceptacleName};
 use crate::placement::{PlacementTable, Profile};
 use crate::reasoner::Reasoner;
@@ -28,6 +29,7 @@ pub struct EmbeddedReasoner {
     /// Whether the placement table is consulted (off: embeddings alone, for comparison).
     use_table: bool,
     table_objects: OnceLock<Vec<Arc<[f32]>>>,
+    kinds: OnceLock<needs::Kinds>,
     profiles: Mutex<BTreeMap<String, Profile>>,
     accounting: Mutex<Accounting>,
 }
@@ -52,6 +54,7 @@ impl EmbeddedReasoner {
             cfg,
             use_table: true,
             table_objects: OnceLock::new(),
+            kinds: OnceLock::new(),
             profiles: Mutex::new(BTreeMap::new()),
             accounting: Mutex::new(Accounting::default()),
         })
@@ -63,6 +66,15 @@ impl EmbeddedReasoner {
             use_table: false,
             ..Self::new(emb, cfg)?
         })
+    }
+
+    /// The kinds of things instructions ask for, built on first use.
+    fn kinds(&self) -> Result<&needs::Kinds> {
+        if let Some(k) = self.kinds.get() {
+            return Ok(k);
+        }
+        let built = needs::Kinds::build(&self.emb)?;
+        Ok(self.kinds.get_or_init(|| built))
     }
 
     pub fn embeddings(&self) -> &Arc<Embeddings> {
@@ -467,13 +479,30 @@ impl EmbeddedReasoner {
     }
 
     fn satisfies(&self, instruction: &str, objects: &[ObjectRef]) -> Result<Vec<Satisfaction>> {
+        // "Find me a drink" asks for something to bring: furniture and containers (the
+        // fridge that holds the drinks) are never the answer, however close their names.
+        let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+        let roles = self.classify(&names)?;
+        let need = needs::requested(instruction);
+        let kinds = self.kinds()?;
+        // A request for a kind ("food") is met by objects of that kind; a request for a
+        // named thing ("the remote control") by objects close to that name.
+        let (need_kind, need_fit) = kinds.nearest(&self.emb, &need)?;
+        let by_kind = need_fit >= self.cfg.satisfy_threshold;
         objects
             .iter()
-            .map(|o| {
-                let score = self.emb.cos(instruction.trim(), &phrase(&o.name))?;
+            .zip(roles)
+            .map(|(o, c)| {
+                let p = needs::spelled_out(&phrase(&o.name));
+                let score = self.emb.cos(&need, &p)?;
+                let fits = if by_kind {
+                    kinds.nearest(&self.emb, &p)?.0 == need_kind
+                } else {
+                    score >= self.cfg.satisfy_threshold
+                };
                 Ok(Satisfaction {
                     id: o.id.clone(),
-                    satisfies: score >= self.cfg.satisfy_threshold,
+                    satisfies: c.role == ObjectRole::Movable && fits,
                     score,
                 })
             })

@@ -18,6 +18,7 @@ pub mod error;
 pub mod eval;
 pub mod gateway;
 pub mod http;
+pub mod needs;
 pub mod normalize;
 pub mod openai;
 pub mod placement;

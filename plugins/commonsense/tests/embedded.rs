@@ -261,3 +261,69 @@ fn labels_rooms_and_relocates_and_reads_instructions() {
         .collect();
     assert_eq!(yes, ["o1", "o3"], "{m:?}");
 }
+
+#[test]
+fn instructions_are_grounded_to_movables_only() {
+    let r = embedded_or_skip!();
+    let names = [
+        "milk",
+        "water_bottle",
+        "cereal",
+        "bread",
+        "apple",
+        "egg",
+        "fridge",
+        "microwave",
+        "counter",
+        "sofa",
+        "book",
+        "toothbrush",
+        "sock",
+        "remote",
+        "spoon",
+        "plate",
+        "tv",
+        "tv_stand",
+    ];
+    let objs: Vec<ObjectRef> = names
+        .iter()
+        .map(|n| ObjectRef {
+            id: n.to_string(),
+            name: n.to_string(),
+        })
+        .collect();
+    let yes = |instruction: &str| -> Vec<String> {
+        let m = r.satisfies(instruction, &objs).unwrap();
+        eprintln!("{instruction}: {m:?}");
+        m.into_iter()
+            .filter(|s| s.satisfies)
+            .map(|s| s.id)
+            .collect()
+    };
+    let drink = yes("I am thirsty, find me a drink");
+    for want in ["milk", "water_bottle"] {
+        assert!(drink.contains(&want.to_string()), "drink: {drink:?}");
+    }
+    let food = yes("I am hungry, find me some food");
+    // Not "apple": MiniLM reads it as the brand (electronics 0.55, food 0.48).
+    for want in ["cereal", "bread", "egg"] {
+        assert!(food.contains(&want.to_string()), "food: {food:?}");
+    }
+    let read = yes("I want to read something");
+    assert_eq!(read, ["book"]);
+    let never = [
+        "fridge",
+        "microwave",
+        "counter",
+        "sofa",
+        "sock",
+        "toothbrush",
+        "spoon",
+        "plate",
+        "tv",
+    ];
+    for never in never {
+        assert!(!drink.contains(&never.to_string()), "drink: {drink:?}");
+        assert!(!food.contains(&never.to_string()), "food: {food:?}");
+    }
+}

@@ -200,7 +200,8 @@ impl MomaPlanner {
         areas: bool,
         params: &cmar_node::Params,
     ) -> Self {
-        let builder = GraphBuilder::new(reasoner, true, params.cmar.sigma);
+        let builder = GraphBuilder::new(reasoner, true, params.cmar.sigma)
+            .open_layouts(params.cmar.open_layout_containers);
         Self {
             name: name.to_string(),
             builder: if areas { builder } else { builder.rooms_only() },
@@ -312,9 +313,11 @@ impl Planner for MomaPlanner {
                 &o.category,
             );
             if !self.flat {
-                c.room = g
-                    .room_label(g.room_of.get(&ci).copied())
-                    .map(str::to_string);
+                let label = match self.areas {
+                    true => g.area_room_label(g.area_of[&ci]),
+                    false => g.room_label(g.room_of.get(&ci).copied()),
+                };
+                c.room = label.map(str::to_string);
             }
             if self.areas {
                 let area = &g.areas[g.area_of[&ci]];

@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use cmar_commonsense::{Candidate as Cand, CandidateKind, Reasoner};
-use cmar_msgs::{PathGoal, TargetSpec, TaskKind};
+use cmar_msgs::{PathGoal, TaskKind};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -45,6 +45,8 @@ pub struct CmarOptions {
     pub weights: Weights,
     pub sigma: f64,
     pub seed: u64,
+    /// Door-rooms with more containers are subdivided (0: never).
+    pub open_layout_containers: usize,
 }
 
 impl CmarOptions {
@@ -60,6 +62,7 @@ impl CmarOptions {
             },
             sigma: c.sigma,
             seed: params.planner.seed,
+            open_layout_containers: c.open_layout_containers,
         }
     }
 }
@@ -97,7 +100,8 @@ impl CmarPlanner {
     pub fn new(name: &str, reasoner: Arc<dyn Reasoner>, opts: CmarOptions) -> Self {
         Self {
             name: name.to_string(),
-            builder: GraphBuilder::new(reasoner.clone(), opts.optimise_areas, opts.sigma),
+            builder: GraphBuilder::new(reasoner.clone(), opts.optimise_areas, opts.sigma)
+                .open_layouts(opts.open_layout_containers),
             reasoner,
             rng: ChaCha8Rng::seed_from_u64(opts.seed),
             opts,
@@ -286,7 +290,7 @@ impl CmarPlanner {
                     .chain(area.others.iter().copied())
                     .filter_map(|m| belief.objects.get(&m).map(|o| o.category.clone())),
             );
-        c.room = g.room_label(area.room).map(str::to_string);
+        c.room = g.area_room_label(area.id).map(str::to_string);
         c
     }
 
@@ -327,12 +331,6 @@ impl Planner for CmarPlanner {
     ) -> Result<Decision, PlanError> {
         if belief.seen_target().is_some() {
             return Ok(Decision::new(Action::Done, "the target is in view"));
-        }
-        if let TargetSpec::Instruction(text) = &belief.target {
-            return Ok(Decision::new(
-                Action::GiveUp("instruction targets are not supported by this planner".into()),
-                format!("cannot ground `{text}`"),
-            ));
         }
         // A running inspect goes on with its next container.
         if self.inspection.is_some() {
@@ -503,12 +501,13 @@ pub(crate) mod tests {
     use crate::planner::tests::belief;
     use cmar_commonsense::{
         Accounting, Answer, AreaFunction, AreaProposal, Classified, CommonsenseError,
-        Decision as Answered, ObjectRole, Ranking, RoomLabel, Scored, Source, Task,
+        Decision as Answered, ObjectRole, Ranking, RoomLabel, Satisfaction, Scored, Source, Task,
     };
-    use cmar_msgs::{Aabb3, ObservedObject};
+    use cmar_msgs::{Aabb3, ObservedObject, TargetSpec};
 
     /// A fixed reasoner: the listed names are containers, every room's containers form
-    /// one storage area, and rankings follow `p` by candidate name (0.1 otherwise).
+    /// one storage area, rankings follow `p` by candidate name (0.1 otherwise), and the
+    /// names with `p` of 0.5 or more satisfy any instruction.
     pub struct StubReasoner {
         pub containers: Vec<&'static str>,
         pub p: Vec<(&'static str, f64)>,
@@ -560,7 +559,16 @@ pub(crate) mod tests {
                     label: labels[0].clone(),
                     p: 1.0,
                 }),
-                Task::Satisfies { .. } => Answer::Matches(Vec::new()),
+                Task::Satisfies { objects, .. } => Answer::Matches(
+                    objects
+                        .iter()
+                        .map(|o| Satisfaction {
+                            id: o.id.clone(),
+                            satisfies: p_of(&o.name) >= 0.5,
+                            score: p_of(&o.name),
+                        })
+                        .collect(),
+                ),
             };
             Ok(Answered {
                 answer,

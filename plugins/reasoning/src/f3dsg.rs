@@ -35,7 +35,7 @@ const SUPPORT_OVERLAP: f64 = 0.5;
 const ON_TOP_TOLERANCE: f64 = 0.15;
 
 /// Structure, not furniture: never a container or a movable.
-fn is_structure(category: &str) -> bool {
+pub fn is_structure(category: &str) -> bool {
     matches!(
         category.to_ascii_lowercase().as_str(),
         "door" | "wall" | "floor" | "window" | "doorway" | "doorframe"
@@ -53,6 +53,10 @@ pub struct GraphArea {
     pub containers: Vec<u32>,
     /// Movables not carried by any container, joined to the nearest container's area.
     pub others: Vec<u32>,
+    /// Open layouts: the room type of this area's part of its door-room (paper §IV,
+    /// Table II: a door-room with more than `open_layout_containers` containers is
+    /// subdivided by labelling its areas as rooms). `None` when the room was not split.
+    pub sub_room: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -87,6 +91,12 @@ impl SceneGraph {
             .iter()
             .find(|r| r.id == room)
             .map(|r| r.label.as_str())
+    }
+
+    /// The room label an area is in: its open-layout part's, else its door-room's.
+    pub fn area_room_label(&self, area: usize) -> Option<&str> {
+        let a = self.areas.get(area)?;
+        a.sub_room.as_deref().or_else(|| self.room_label(a.room))
     }
 }
 
@@ -138,6 +148,8 @@ pub struct GraphBuilder {
     partitions: BTreeMap<String, Vec<AreaSet>>,
     /// Functional areas (off: one area per room, the room-level graph of MoMa-LLM).
     with_areas: bool,
+    /// Door-rooms with more containers than this are subdivided (0: never).
+    open_layout_containers: usize,
     /// Reasoner questions asked (cache misses).
     pub calls: u32,
 }
@@ -152,7 +164,16 @@ impl GraphBuilder {
             labels: BTreeMap::new(),
             partitions: BTreeMap::new(),
             with_areas: true,
+            open_layout_containers: 0,
             calls: 0,
+        }
+    }
+
+    /// Subdivides door-rooms with more than `n` containers into labelled parts.
+    pub fn open_layouts(self, n: usize) -> Self {
+        Self {
+            open_layout_containers: n,
+            ..self
         }
     }
 
@@ -394,8 +415,27 @@ impl GraphBuilder {
                     function: set.function,
                     containers,
                     others: Vec::new(),
+                    sub_room: None,
                 });
                 area_ids.push(id);
+            }
+            let open_layout = self.open_layout_containers > 0
+                && room.is_some()
+                && self.with_areas
+                && members.len() > self.open_layout_containers;
+            if open_layout {
+                // Question (e) over each area's containers and what they carry: the
+                // area layer's grouping, asked as "which room is this part?".
+                for &id in &area_ids {
+                    let mut names = Vec::new();
+                    for c in &g.areas[id].containers {
+                        names.push(objects[c].category.clone());
+                        for m in g.carried.get(c).into_iter().flatten() {
+                            names.push(objects[m].category.clone());
+                        }
+                    }
+                    g.areas[id].sub_room = Some(self.room_label(names)?);
+                }
             }
             g.rooms.push(GraphRoom {
                 id: room,
@@ -443,5 +483,56 @@ mod tests {
         assert!(!supports(&cabinet, &b([1.1, 0.1, 0.0], [1.3, 0.3, 0.2])));
         // Mostly hanging off the edge.
         assert!(!supports(&cabinet, &b([0.9, 0.1, 0.9], [1.5, 0.3, 1.0])));
+    }
+
+    #[test]
+    fn only_door_rooms_with_more_containers_than_the_limit_are_subdivided() {
+        use crate::cmar::tests::StubReasoner;
+        use cmar_msgs::{GraphNode, MapTopology};
+        // Room 0 holds `n` cabinets; every cabinet's node is in room 0.
+        let build = |n: u32| {
+            let objects: BTreeMap<u32, ObservedObject> = (1..=n)
+                .map(|i| {
+                    let x = i as f64;
+                    let o = ObservedObject {
+                        instance: i,
+                        category: "cabinet".into(),
+                        bbox: b([x, 0.0, 0.0], [x + 0.5, 0.5, 0.9]),
+                        openable: true,
+                        open: false,
+                        pixels: 0,
+                        seen: true,
+                    };
+                    (i, o)
+                })
+                .collect();
+            let topology = MapTopology {
+                nodes: vec![GraphNode {
+                    id: 0,
+                    position: [0.0, 0.0],
+                    room: Some(0),
+                }],
+                object_nodes: (1..=n).map(|i| (i, 0)).collect(),
+                ..MapTopology::default()
+            };
+            let stub = StubReasoner {
+                containers: vec!["cabinet"],
+                p: Vec::new(),
+            };
+            GraphBuilder::new(Arc::new(stub), true, 5.0)
+                .open_layouts(5)
+                .build(&objects, &topology)
+                .unwrap()
+        };
+        let five = build(5);
+        assert!(five.areas.iter().all(|a| a.sub_room.is_none()));
+        assert_eq!(five.area_room_label(0), Some("kitchen"));
+        let six = build(6);
+        assert!(!six.areas.is_empty());
+        // The stub labels every question (e) with the first label, "kitchen".
+        assert!(six
+            .areas
+            .iter()
+            .all(|a| a.sub_room.as_deref() == Some("kitchen")));
     }
 }

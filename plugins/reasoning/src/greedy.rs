@@ -2,9 +2,7 @@
 //! planning in the explored map" — the frontier or closed object with the shortest path.
 
 use crate::oracle::PathOracle;
-use crate::planner::{
-    candidates, unsupported_target, Action, Belief, Decision, PlanError, Planner, NOTHING_LEFT,
-};
+use crate::planner::{candidates, Action, Belief, Decision, PlanError, Planner, NOTHING_LEFT};
 
 #[derive(Debug, Clone, Default)]
 pub struct GreedyPlanner;
@@ -25,9 +23,6 @@ impl Planner for GreedyPlanner {
         belief: &Belief,
         oracle: &mut dyn PathOracle,
     ) -> Result<Decision, PlanError> {
-        if let Some(d) = unsupported_target(belief) {
-            return Ok(d);
-        }
         let from = belief.robot.xy();
         let all = candidates(belief);
         let total = all.len();
@@ -64,7 +59,6 @@ mod tests {
     use super::*;
     use crate::oracle::TableOracle;
     use crate::planner::tests::{belief, frontier, object};
-    use cmar_msgs::TargetSpec;
 
     #[test]
     fn picks_the_nearer_target_by_path_length_not_straight_line() {
@@ -125,15 +119,5 @@ mod tests {
         let mut oracle = TableOracle::new().object(1, Some(2.0));
         let d = GreedyPlanner::new().decide(&b, &mut oracle).unwrap();
         assert_eq!(d.action, Action::Explore { centre: [2.0, 0.0] });
-    }
-
-    #[test]
-    fn instruction_targets_give_up_with_a_clear_reason() {
-        let mut b = belief(vec![frontier(1, [1.0, 0.0])], vec![]);
-        b.target = TargetSpec::Instruction("something to drink".into());
-        let d = GreedyPlanner::new()
-            .decide(&b, &mut TableOracle::new())
-            .unwrap();
-        assert!(matches!(d.action, Action::GiveUp(ref r) if r.contains("instruction")));
     }
 }

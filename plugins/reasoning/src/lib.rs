@@ -9,6 +9,7 @@ pub mod cmar;
 pub mod container_order;
 pub mod f3dsg;
 pub mod greedy;
+pub mod grounding;
 pub mod node;
 pub mod oracle;
 pub mod planner;
@@ -20,8 +21,8 @@ pub use greedy::GreedyPlanner;
 pub use node::{needs_reasoner, planner_by_name, PlannerNode, UnknownPlanner, PLANNERS};
 pub use oracle::{OracleError, PathOracle, TableOracle};
 pub use planner::{
-    candidates, unsupported_target, Action, Belief, Blacklist, Candidate, Decision, Outcome,
-    PlanError, Planner, StepRecord, Usage, NOTHING_LEFT,
+    candidates, Action, Belief, Blacklist, Candidate, Decision, Outcome, PlanError, Planner,
+    StepRecord, Usage, NOTHING_LEFT,
 };
 pub use random::RandomPlanner;
 pub use target::{category_matches, first_seen_target, matches_target, normalize_category};

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use cmar_msgs::{
     ActuationGoal, ActuationStatus, GoalKind, GoalState, Keys, MapTopology, Msg, ObservedObject,
-    PathGoal, PathRequest, PlanDecision, Pose2, TaskRequest, TaskState, TaskStatus,
+    PathGoal, PathRequest, PlanDecision, Pose2, TargetSpec, TaskRequest, TaskState, TaskStatus,
 };
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use tracing::{info, warn};
@@ -18,6 +18,7 @@ use cmar_commonsense::Reasoner;
 use crate::baselines::{EscPlanner, MomaPlanner};
 use crate::cmar::{CmarOptions, CmarPlanner, ContainerOrder};
 use crate::greedy::GreedyPlanner;
+use crate::grounding::Grounding;
 use crate::oracle::{OracleError, PathOracle};
 use crate::planner::{Action, Belief, Blacklist, Outcome, Planner, StepRecord};
 use crate::random::RandomPlanner;
@@ -153,6 +154,8 @@ pub struct PlannerNode {
     statuses: Vec<ActuationStatus>,
     task: Option<Task>,
     next_goal: u64,
+    /// Grounds instruction targets; without one, an instruction task fails at once.
+    grounding: Option<Grounding>,
 }
 
 impl PlannerNode {
@@ -171,6 +174,37 @@ impl PlannerNode {
             statuses: Vec::new(),
             task: None,
             next_goal: 1,
+            grounding: None,
+        }
+    }
+
+    /// Grounds instruction targets with `reasoner` (question (f)).
+    pub fn with_grounding(mut self, reasoner: Arc<dyn Reasoner>) -> Self {
+        self.grounding = Some(Grounding::new(reasoner));
+        self
+    }
+
+    /// The categories the current instruction is grounded to (empty for categories).
+    fn grounded(&self) -> BTreeSet<String> {
+        self.grounding
+            .as_ref()
+            .map(|g| g.satisfying().clone())
+            .unwrap_or_default()
+    }
+
+    /// Judges newly observed categories against an instruction target.
+    fn ground(&mut self) {
+        let Some(TargetSpec::Instruction(text)) = self.task.as_ref().map(|t| &t.request.target)
+        else {
+            return;
+        };
+        let Some(g) = self.grounding.as_mut() else {
+            return;
+        };
+        match g.update(text, self.objects.values()) {
+            Ok(new) if !new.is_empty() => info!(instruction = %text, satisfying = ?new, "grounded"),
+            Ok(_) => {}
+            Err(e) => warn!("{e}"),
         }
     }
 
@@ -218,7 +252,13 @@ impl PlannerNode {
     }
 
     fn finish(&mut self, state: TaskState, ctx: &mut Ctx<'_>) {
-        info!(?state, "task finished");
+        let found = match &state {
+            TaskState::Done { instance: Some(id) } => {
+                self.objects.get(id).map(|o| o.category.as_str())
+            }
+            _ => None,
+        };
+        info!(?state, found, "task finished");
         self.send_goal(GoalKind::Stop, ctx);
         if let Some(task) = self.task.as_mut() {
             task.state = state;
@@ -313,6 +353,7 @@ impl PlannerNode {
         let Some(topology) = self.topology.clone() else {
             return; // Nothing to plan over until mapping has published once.
         };
+        let grounded = self.grounded();
         let Some(task) = self.task.as_mut() else {
             return;
         };
@@ -330,6 +371,7 @@ impl PlannerNode {
             blacklist: task.blacklist.clone(),
             step: task.steps,
             history: task.history.clone(),
+            grounded,
         };
         let mut oracle = QueryOracle {
             ctx: &mut *ctx,
@@ -386,7 +428,7 @@ impl PlannerNode {
             }]
             .into(),
             Action::Done => {
-                let instance = first_seen_target(&belief.target, &self.objects);
+                let instance = first_seen_target(&belief.target, &belief.grounded, &self.objects);
                 self.finish(TaskState::Done { instance }, ctx);
                 return;
             }
@@ -446,6 +488,9 @@ impl Node for PlannerNode {
                 });
                 // Statuses of an earlier task's goals must not leak into this one.
                 self.statuses.clear();
+                if let Some(g) = self.grounding.as_mut() {
+                    g.reset();
+                }
             }
             Msg::ObjectObservations(obs) if input.key == self.keys.objects() => {
                 self.merge(&obs.objects);
@@ -473,11 +518,29 @@ impl Node for PlannerNode {
         }
         self.apply_statuses(ctx);
         let running = self.task.as_ref().is_some_and(|t| !t.state.is_terminal());
+        let instruction = self
+            .task
+            .as_ref()
+            .is_some_and(|t| matches!(t.request.target, TargetSpec::Instruction(_)));
+        if running && instruction && self.grounding.is_none() {
+            self.finish(
+                TaskState::Failed(
+                    "instruction targets need a reasoner to ground them; this planner has none"
+                        .into(),
+                ),
+                ctx,
+            );
+        }
+        let running = self.task.as_ref().is_some_and(|t| !t.state.is_terminal());
         if running {
+            self.ground();
             // Success is checked every tick, not only between steps: the paper stops the
             // search "immediately ... upon visual acquisition of the target".
             let target = self.task.as_ref().map(|t| t.request.target.clone());
-            if let Some(instance) = target.and_then(|t| first_seen_target(&t, &self.objects)) {
+            let grounded = self.grounded();
+            if let Some(instance) =
+                target.and_then(|t| first_seen_target(&t, &grounded, &self.objects))
+            {
                 self.finish(
                     TaskState::Done {
                         instance: Some(instance),

@@ -159,6 +159,8 @@ pub struct Belief {
     /// High-level steps taken so far.
     pub step: u32,
     pub history: Vec<StepRecord>,
+    /// Instruction targets: the (normalised) categories judged to satisfy it so far.
+    pub grounded: BTreeSet<String>,
 }
 
 impl Belief {
@@ -173,6 +175,7 @@ impl Belief {
             blacklist: Blacklist::default(),
             step: 0,
             history: Vec::new(),
+            grounded: BTreeSet::new(),
         }
     }
 
@@ -181,12 +184,12 @@ impl Belief {
     }
 
     pub fn is_target(&self, category: &str) -> bool {
-        matches_target(&self.target, category)
+        matches_target(&self.target, &self.grounded, category)
     }
 
     /// The lowest seen instance of the target, if any.
     pub fn seen_target(&self) -> Option<u32> {
-        first_seen_target(&self.target, &self.objects)
+        first_seen_target(&self.target, &self.grounded, &self.objects)
     }
 }
 
@@ -334,17 +337,6 @@ pub fn candidates(belief: &Belief) -> Vec<Candidate> {
             instance: o.instance,
         }))
         .collect()
-}
-
-/// The decision for targets a planner cannot handle yet (instructions need a reasoner).
-pub fn unsupported_target(belief: &Belief) -> Option<Decision> {
-    match &belief.target {
-        TargetSpec::Category(_) => None,
-        TargetSpec::Instruction(text) => Some(Decision::new(
-            Action::GiveUp("instruction targets are not supported yet".into()),
-            format!("cannot ground the instruction `{text}` without a reasoner"),
-        )),
-    }
 }
 
 #[cfg(test)]

@@ -5,9 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::oracle::PathOracle;
-use crate::planner::{
-    candidates, unsupported_target, Action, Belief, Decision, PlanError, Planner, NOTHING_LEFT,
-};
+use crate::planner::{candidates, Action, Belief, Decision, PlanError, Planner, NOTHING_LEFT};
 
 #[derive(Debug, Clone)]
 pub struct RandomPlanner {
@@ -36,9 +34,6 @@ impl Planner for RandomPlanner {
         belief: &Belief,
         oracle: &mut dyn PathOracle,
     ) -> Result<Decision, PlanError> {
-        if let Some(d) = unsupported_target(belief) {
-            return Ok(d);
-        }
         let from = belief.robot.xy();
         // "Available" actions are the reachable ones: drawing an unreachable target would
         // only burn a step and count towards the consecutive-failure limit.

@@ -1,7 +1,7 @@
 //! Target matching: which observed categories count as the searched-for target.
 //! Matching is by normalised name only; it never consults ground truth.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use cmar_msgs::{ObservedObject, TargetSpec};
 
@@ -20,12 +20,13 @@ pub fn category_matches(a: &str, b: &str) -> bool {
     !a.is_empty() && a == normalize_category(b)
 }
 
-/// Whether `category` is an instance of `target`. Instruction targets need a reasoner to
-/// ground them and match nothing yet (the planners give up on them with a clear reason).
-pub fn matches_target(target: &TargetSpec, category: &str) -> bool {
+/// Whether `category` is an instance of `target`. An instruction matches the categories a
+/// Reasoner judged to satisfy it (`grounded`, normalised names; the planner node keeps
+/// it up to date as objects come into view), and nothing before.
+pub fn matches_target(target: &TargetSpec, grounded: &BTreeSet<String>, category: &str) -> bool {
     match target {
         TargetSpec::Category(name) => category_matches(name, category),
-        TargetSpec::Instruction(_) => false,
+        TargetSpec::Instruction(_) => grounded.contains(&normalize_category(category)),
     }
 }
 
@@ -33,11 +34,12 @@ pub fn matches_target(target: &TargetSpec, category: &str) -> bool {
 /// Lowest, so that two targets seen on the same tick give a reproducible answer.
 pub fn first_seen_target(
     target: &TargetSpec,
+    grounded: &BTreeSet<String>,
     objects: &BTreeMap<u32, ObservedObject>,
 ) -> Option<u32> {
     objects
         .values()
-        .find(|o| o.seen && matches_target(target, &o.category))
+        .find(|o| o.seen && matches_target(target, grounded, &o.category))
         .map(|o| o.instance)
 }
 
@@ -56,10 +58,15 @@ mod tests {
     }
 
     #[test]
-    fn instruction_targets_match_nothing_yet() {
+    fn instructions_match_only_what_was_grounded() {
         let t = TargetSpec::Instruction("something to drink".into());
-        assert!(!matches_target(&t, "something to drink"));
+        let none = BTreeSet::new();
+        assert!(!matches_target(&t, &none, "something to drink"));
+        assert!(!matches_target(&t, &none, "milk"));
+        let grounded: BTreeSet<String> = [normalize_category("Milk")].into();
+        assert!(matches_target(&t, &grounded, "milk"));
+        assert!(!matches_target(&t, &grounded, "fridge"));
         let t = TargetSpec::Category("Mug".into());
-        assert!(matches_target(&t, "mug"));
+        assert!(matches_target(&t, &none, "mug"));
     }
 }

@@ -187,7 +187,8 @@ pub struct CommonsenseParams {
     pub carried_weight: f64,
     /// Room labels: softmax temperature of the confidence.
     pub room_temperature: f64,
-    /// An object satisfies an instruction from this cosine up.
+    /// An object satisfies an instruction when the request is the closest kind of thing to
+    /// its name and at least this close (cosine).
     pub satisfy_threshold: f64,
     /// OpenAI-compatible endpoint (base URL up to `/v1`), model and sampling.
     pub llm_base_url: String,

@@ -65,6 +65,14 @@ pub struct Episode {
     /// Ground-truth shortest path at generation time (metres), for reports.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shortest_path: Option<f64>,
+    /// An open-vocabulary instruction ("I am thirsty, find me a drink") the robot is
+    /// given instead of the category; success is then seeing any accepted category.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction: Option<String>,
+    /// Ground truth of the instruction: the categories besides `target` that satisfy it
+    /// (a human judgement, like the paper's; the robot never sees it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub accept: Vec<String>,
 }
 
 /// The change an NTS / TR episode makes to the house its prior shows.
@@ -112,6 +120,23 @@ impl Episode {
                 format!("no object of category \"{}\" in the scene", ep.target),
             ));
         }
+        for (i, a) in ep.accept.iter().enumerate() {
+            if !ep.scene.objects.iter().any(|o| &o.category == a) {
+                return Err(SpecError::invalid(
+                    format!("accept[{i}]"),
+                    format!("no object of category \"{a}\" in the scene"),
+                ));
+            }
+        }
+        if !ep.accept.is_empty() && ep.instruction.is_none() {
+            return Err(SpecError::invalid(
+                "accept",
+                "only an instruction episode accepts other categories",
+            ));
+        }
+        if ep.instruction.as_ref().is_some_and(|i| i.trim().is_empty()) {
+            return Err(SpecError::invalid("instruction", "must not be blank"));
+        }
         if let Some(level) = ep.level {
             if !(1..=3).contains(&level) {
                 return Err(SpecError::invalid("level", "must be 1, 2 or 3"));
@@ -144,7 +169,10 @@ impl Episode {
     pub fn task_request(&self, step_limit: u32) -> TaskRequest {
         TaskRequest {
             task: self.task.to_msg(),
-            target: TargetSpec::Category(self.target.clone()),
+            target: match &self.instruction {
+                Some(text) => TargetSpec::Instruction(text.clone()),
+                None => TargetSpec::Category(self.target.clone()),
+            },
             step_limit,
         }
     }
@@ -223,6 +251,8 @@ impl Episode {
                     prior: None,
                     change: None,
                     shortest_path: None,
+                    instruction: None,
+                    accept: Vec::new(),
                 });
             }
         }
@@ -231,7 +261,39 @@ impl Episode {
 
     /// The ground-truth shortest path of this episode (metres), `None` if unreachable.
     pub fn shortest_path(&self, fetch: &FetchParams) -> Option<f64> {
-        shortest_path(&self.scene, self.start, &self.target, fetch)
+        shortest_path_any(&self.scene, self.start, &self.accepted(), fetch)
+    }
+
+    /// The categories whose sighting ends the episode successfully: the target, and for
+    /// an instruction the other accepted ones.
+    pub fn accepted(&self) -> Vec<String> {
+        let mut all = vec![self.target.clone()];
+        all.extend(self.accept.iter().filter(|a| **a != self.target).cloned());
+        all
+    }
+
+    /// Turns this episode into an instruction episode accepting `categories` (the first
+    /// one in the scene becomes the target); fails when none is in the scene.
+    pub fn with_instruction(
+        mut self,
+        text: &str,
+        categories: &[String],
+    ) -> Result<Self, SpecError> {
+        let present: Vec<String> = categories
+            .iter()
+            .filter(|c| self.scene.objects.iter().any(|o| &o.category == *c))
+            .cloned()
+            .collect();
+        let Some((first, rest)) = present.split_first() else {
+            return Err(SpecError::invalid(
+                "accept",
+                format!("none of {categories:?} is in the scene"),
+            ));
+        };
+        self.target = first.clone();
+        self.accept = rest.to_vec();
+        self.instruction = Some(text.to_string());
+        Ok(self)
     }
 }
 
@@ -427,8 +489,12 @@ impl NavGrid {
 
 /// Footprints a target instance is reached at: its container's, when it has one.
 fn goal_rects(scene: &Scene, target: &str) -> Vec<Rect2> {
+    goal_rects_any(scene, &[target.to_string()])
+}
+
+fn goal_rects_any(scene: &Scene, targets: &[String]) -> Vec<Rect2> {
     (0..scene.objects.len())
-        .filter(|&i| scene.objects[i].category == target)
+        .filter(|&i| targets.contains(&scene.objects[i].category))
         .map(|i| {
             let anchor = if scene.objects[i].relation.is_some() {
                 scene.parent_of(i).unwrap_or(i)
@@ -448,8 +514,18 @@ pub fn shortest_path(
     target: &str,
     fetch: &FetchParams,
 ) -> Option<f64> {
+    shortest_path_any(scene, start, &[target.to_string()], fetch)
+}
+
+/// As `shortest_path`, to the nearest instance of any of `targets`.
+pub fn shortest_path_any(
+    scene: &Scene,
+    start: Pose2,
+    targets: &[String],
+    fetch: &FetchParams,
+) -> Option<f64> {
     let grid = NavGrid::new(scene, fetch.radius);
-    shortest_path_on(&grid, scene, start, target, fetch)
+    shortest_path_on(&grid, scene, start, targets, fetch)
 }
 
 /// Path cost units per cell step: integer costs keep A* exact and deterministic.
@@ -460,10 +536,10 @@ fn shortest_path_on(
     grid: &NavGrid,
     scene: &Scene,
     start: Pose2,
-    target: &str,
+    targets: &[String],
     fetch: &FetchParams,
 ) -> Option<f64> {
-    let goals = goal_rects(scene, target);
+    let goals = goal_rects_any(scene, targets);
     if goals.is_empty() {
         return None;
     }

@@ -21,7 +21,7 @@ pub mod suites;
 pub mod world;
 
 pub use camera::{seen_instances, Camera, Geometry};
-pub use episode::{shortest_path, Change, Episode, EpisodeError, NavGrid, Task};
+pub use episode::{shortest_path, shortest_path_any, Change, Episode, EpisodeError, NavGrid, Task};
 pub use node::{SimError, SimNode, NODE_NAME};
 pub use render::render_topdown;
 pub use scene::{Articulation, Door, Object, ObjectKind, Placement, Room, Scene, SpecError, Wall};

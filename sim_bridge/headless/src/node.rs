@@ -15,7 +15,7 @@ use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use tracing::debug;
 
 use crate::camera::{seen_instances, Camera, Geometry};
-use crate::episode::{shortest_path, Episode};
+use crate::episode::{shortest_path_any, Episode};
 use crate::geom2::wrap_angle;
 use crate::prior::{self, Prior};
 use crate::scene::{ObjectKind, Placement, SpecError};
@@ -44,7 +44,8 @@ type Shown = (bool, Vec<(u32, Relation)>);
 /// One running (or finished) episode.
 struct Run {
     task_request: TaskRequest,
-    target: String,
+    /// Categories whose sighting is success (the target, or an instruction's accepted ones).
+    targets: Vec<String>,
     world: World,
     geometry: Geometry,
     geometry_stale: bool,
@@ -96,6 +97,7 @@ impl SimNode {
         let p = &self.params;
         let start = episode.start;
         let task_request = episode.task_request(p.planner.step_limit);
+        let targets = episode.accepted();
         let world = World::new(episode.scene, start, &p.fetch, &p.sim);
         if world.collides_at(start.xy()) {
             return Err(SimError::StartInCollision {
@@ -103,7 +105,7 @@ impl SimNode {
                 y: start.y,
             });
         }
-        let shortest_path = shortest_path(world.scene(), start, &episode.target, &p.fetch);
+        let shortest_path = shortest_path_any(world.scene(), start, &targets, &p.fetch);
         let prior = match &episode.prior {
             Some(block) => Some((
                 block.clone(),
@@ -113,7 +115,7 @@ impl SimNode {
         };
         self.run = Some(Run {
             task_request,
-            target: episode.target,
+            targets,
             geometry: Geometry::build(&world),
             geometry_stale: false,
             world,
@@ -152,7 +154,7 @@ impl SimNode {
             distance_travelled: w.distance_travelled(),
             object_interactions: w.object_interactions(),
             seen: w.seen_ids(),
-            target_seen: w.category_seen(&run.target),
+            target_seen: run.targets.iter().any(|t| w.category_seen(t)),
             shortest_path: run.shortest_path,
             collisions: w.collisions(),
             opened,

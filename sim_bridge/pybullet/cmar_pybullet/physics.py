@@ -8,8 +8,14 @@ Scene builder (Z-up, metres, the headless sim's derivation in `scene.Structure`)
   0..π: an open door lies flat against its wall;
 - every articulated container as a generated URDF: a box carcass open at its front
   (local +x) whose collision is the full box, and a revolute door (hinge at the front
-  right edge, 0..-π/2) or a prismatic drawer tray (front, bottom, sides) that slides out
-  by 60 % of the depth; movables inside a drawer ride on the tray as fixed links;
+  right edge) or a prismatic drawer tray (front, bottom, sides) that slides out by 60 %
+  of the depth; movables inside a drawer ride on the tray as fixed links. An opened
+  door swings as far as the room lets it, up to a half turn (`door_swing`): flat beside
+  the carcass or resting on a neighbour's front, or stopped by a wall or furniture in
+  its way (the fridge beside the kitchen wall: 100°), never less than a quarter turn.
+  The headless sim shows an open container without its front; a door swung flat is the
+  physical counterpart that does not stand out into the room and hide the floor (a
+  quarter turn did). Container parts never block the base;
 - fixtures, non-articulated containers and the other movables as static boxes.
 
 Segmentation maps pybullet's (body, link) ids to the scene's instance ids (`InstanceIds`:
@@ -30,7 +36,17 @@ from .fetch import Fetch, optical_from_link
 from .scene import Scene, Structure
 
 SHELL = 0.02  # wall thickness of a container's carcass and moving parts (headless: shell)
-DRAWER_TRAVEL = 0.6  # a drawer slides out by this fraction of the container's depth
+# A drawer slides out by this fraction of the container's depth: far enough that the
+# camera sees into the tray, not so far that it runs into the robot standing at reach.
+DRAWER_TRAVEL = 0.6
+# A container door swings out up to a half turn (flat beside the carcass, resting on a
+# neighbour's front) and stops earlier where a wall or furniture is in the way; never less
+# than a quarter turn. Swept in steps of DOOR_SWING_STEP; touching (within
+# DOOR_REST_TOLERANCE of contact) is resting against it, not blocked.
+DOOR_SWING_MAX = math.pi
+DOOR_SWING_MIN = 0.5 * math.pi
+DOOR_SWING_STEP = math.radians(2.0)
+DOOR_REST_TOLERANCE = 0.005
 NEAR = 0.05
 
 
@@ -176,6 +192,31 @@ class PhysicsWorld:
                 self._container(i, o)
             elif not self._rides_on_drawer(i):
                 self._static_box(o.position, [0.5 * v for v in o.size], o.yaw, ids.object(i), o.category, obstacle=o.kind != "movable")
+        # Door swings once everything they could hit is built.
+        for i, (body, travel) in list(self.object_bodies.items()):
+            if travel is None:
+                self.object_bodies[i] = (body, -self.door_swing(body))
+            self.set_object(i, sc.objects[i].open)
+
+    def door_swing(self, body) -> float:
+        """How far a container's door (joint 0 of `body`) opens: the widest angle up to
+        DOOR_SWING_MAX at which the panel clears every wall and fixed piece of furniture
+        but its own carcass (pybullet's closest points), at least DOOR_SWING_MIN. The
+        joint is left closed."""
+        others = [b for b, link in self.obstacles if b != body and link == -1]
+        q = DOOR_SWING_MAX
+        while q > DOOR_SWING_MIN:
+            p.resetJointState(body, 0, -q, physicsClientId=self.client)
+            hit = any(
+                pt[8] < -DOOR_REST_TOLERANCE
+                for b in others
+                for pt in p.getClosestPoints(body, b, 0.0, linkIndexA=0, linkIndexB=-1, physicsClientId=self.client)
+            )
+            if not hit:
+                break
+            q -= DOOR_SWING_STEP
+        p.resetJointState(body, 0, 0.0, physicsClientId=self.client)
+        return max(q, DOOR_SWING_MIN)
 
     def _rides_on_drawer(self, i):
         o = self.scene.objects[i]
@@ -225,9 +266,9 @@ class PhysicsWorld:
         if o.articulation == "revolute":
             part = _box_xml([-ht, hy, 0], [ht, hy, hz], rgba)
             # Hinge at the front right edge (local +x face, -y side); opening swings the
-            # door outwards by a quarter turn.
-            xml = articulated_urdf(f"obj{i}", base, part, "revolute", (hx, -hy, 0), (0, 0, 1), -0.5 * math.pi, 0.0)
-            travel = -0.5 * math.pi
+            # door outwards, as far as the room lets it (`door_swing`, after the build).
+            xml = articulated_urdf(f"obj{i}", base, part, "revolute", (hx, -hy, 0), (0, 0, 1), -DOOR_SWING_MAX, 0.0)
+            travel = None
         else:
             it = hx - t  # the tray fits inside the carcass
             part = _box_xml([hx - ht, 0, 0], [ht, hy - t, hz - t], rgba)  # front
@@ -248,11 +289,11 @@ class PhysicsWorld:
                         f'<material name="m"><color rgba="{" ".join(f"{v:.4f}" for v in _rgba(child.category))}"/></material></visual>'
                     )
                     rides.append((k, xml_c, local))
+            travel = DRAWER_TRAVEL * 2 * hx
             xml = articulated_urdf(
-                f"obj{i}", base, part, "prismatic", (0, 0, 0), (1, 0, 0), 0.0, DRAWER_TRAVEL * 2 * hx,
+                f"obj{i}", base, part, "prismatic", (0, 0, 0), (1, 0, 0), 0.0, travel,
                 extra_links=[(x, l) for _, x, l in rides],
             )
-            travel = DRAWER_TRAVEL * 2 * hx
         body = self._load(f"obj{i}", xml, o.position, o.yaw)
         self.seg_map[body] = iid
         self.seg_map[body + (1 << 24)] = iid
@@ -260,7 +301,6 @@ class PhysicsWorld:
             self.seg_map[body + ((2 + n) << 24)] = self.ids.object(k)
         self.obstacles.append((body, -1))
         self.object_bodies[i] = (body, travel)
-        self.set_object(i, o.open)
 
     def _lookup(self):
         """A sorted key array for mapping a segmentation image with one searchsorted."""

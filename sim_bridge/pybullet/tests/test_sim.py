@@ -210,3 +210,27 @@ def test_seen_rule_counts_pixels_within_range():
     seg = np.array([3, 3, 3, 5, 5, 0], dtype=np.uint32)
     depth = np.array([1.0, 6.0, 6.0, 1.0, 1.0, 0.0], dtype=np.float32)
     assert seen_instances({"segmentation": seg, "depth": depth}, 2, 5.0) == [5]
+
+
+def test_an_opened_container_door_swings_as_far_as_the_room_lets_it(params, house):
+    c = SimCore(params)
+    c.reset(episode(house, 1.3, 2.6, math.pi))
+    c.on_tick()
+    sc, ph = c.run.world.scene, c.run.physics
+    swing = {o.id: -ph.object_bodies[i][1] for i, o in enumerate(sc.objects) if o.articulation == "revolute"}
+    # Free in front: a half turn, flat beside the carcass (the kitchen cabinet's door rests
+    # on the next drawer's front).
+    assert swing["kitchen_cabinet"] == pytest.approx(math.pi)
+    assert swing["wardrobe"] == pytest.approx(math.pi)
+    # The fridge stands 0.15 m from the kitchen wall: its door stops against the wall.
+    assert 0.5 * math.pi < swing["fridge"] < 0.65 * math.pi
+    # The wall cabinet's door would run into the fridge's top: a quarter turn.
+    assert swing["wall_cabinet"] == pytest.approx(0.5 * math.pi)
+    # Opening drives the joint to that angle; closed again, it is shut.
+    i = sc.object_index("kitchen_cabinet")
+    body = ph.object_bodies[i][0]
+    assert p.getJointState(body, 0, physicsClientId=ph.client)[0] == pytest.approx(0.0)
+    c.on_input(c.keys.articulate, "Articulate", {"instance": c.run.world.ids.object(i), "action": ("Open", None)})
+    c.on_tick()
+    assert p.getJointState(body, 0, physicsClientId=ph.client)[0] == pytest.approx(-math.pi)
+    c.close()

@@ -37,7 +37,7 @@ fn object(instance: u32, category: &str, seen: bool) -> ObservedObject {
 /// observations, and serves straight-line paths.
 struct World {
     keys: Keys,
-    target: &'static str,
+    target: TargetSpec,
     observations: Vec<(u64, Vec<ObservedObject>)>,
 }
 
@@ -60,7 +60,7 @@ impl Node for World {
                 self.keys.task_request(),
                 Msg::TaskRequest(TaskRequest {
                     task: TaskKind::Ios,
-                    target: TargetSpec::Category(self.target.into()),
+                    target: self.target.clone(),
                     step_limit: 50,
                 }),
             );
@@ -193,10 +193,15 @@ struct Run {
 }
 
 fn run(world: World, planner: Box<dyn Planner>, outcome: GoalState, ticks: u64) -> Run {
+    let node = PlannerNode::new(keys(), &Params::default(), planner);
+    run_node(world, node, outcome, ticks)
+}
+
+fn run_node(world: World, node: PlannerNode, outcome: GoalState, ticks: u64) -> Run {
     let k = keys();
     let nodes: Vec<Box<dyn Node>> = vec![
         Box::new(world),
-        Box::new(PlannerNode::new(k.clone(), &Params::default(), planner)),
+        Box::new(node),
         Box::new(FakeActuation {
             keys: k.clone(),
             outcome,
@@ -238,7 +243,7 @@ fn run(world: World, planner: Box<dyn Planner>, outcome: GoalState, ticks: u64) 
 fn ends_done_the_tick_a_matching_object_is_seen() {
     let world = World {
         keys: keys(),
-        target: "CoffeeMaker",
+        target: TargetSpec::Category("CoffeeMaker".into()),
         observations: vec![
             (3, vec![object(42, "coffee_maker", false)]),
             (
@@ -275,10 +280,51 @@ fn ends_done_the_tick_a_matching_object_is_seen() {
 }
 
 #[test]
+fn an_instruction_is_grounded_by_the_reasoner_and_met_when_a_match_is_seen() {
+    use crate::cmar::tests::StubReasoner;
+    let world = |observations| World {
+        keys: keys(),
+        target: TargetSpec::Instruction("I am thirsty, find me a drink".into()),
+        observations,
+    };
+    let seen = vec![
+        (3, vec![object(5, "door", true), object(6, "sofa", true)]),
+        (7, vec![object(42, "Milk", true)]),
+    ];
+    // The stub satisfies instructions with the names it ranks at 0.5 or more.
+    let stub = StubReasoner {
+        containers: vec![],
+        p: vec![("Milk", 0.9)],
+    };
+    let node = PlannerNode::new(keys(), &Params::default(), Box::new(Wanderer { calls: 0 }))
+        .with_grounding(Arc::new(stub));
+    let r = run_node(world(seen.clone()), node, GoalState::Succeeded, 12);
+    for (tick, s) in &r.statuses {
+        let want = match *tick < 7 {
+            true => TaskState::Running,
+            false => TaskState::Done { instance: Some(42) },
+        };
+        assert_eq!(s.state, want, "tick {tick}");
+    }
+    // Without a reasoner nothing could ever match: the task fails at once, saying why.
+    let r = run(
+        world(seen),
+        Box::new(Wanderer { calls: 0 }),
+        GoalState::Succeeded,
+        3,
+    );
+    let (_, last) = r.statuses.last().unwrap();
+    assert!(
+        matches!(&last.state, TaskState::Failed(why) if why.contains("reasoner")),
+        "{last:?}"
+    );
+}
+
+#[test]
 fn a_planner_that_finds_nothing_ends_at_the_step_limit() {
     let world = World {
         keys: keys(),
-        target: "apple",
+        target: TargetSpec::Category("apple".into()),
         observations: vec![(2, vec![object(1, "banana", true)])],
     };
     let r = run(
@@ -310,7 +356,7 @@ fn a_planner_that_finds_nothing_ends_at_the_step_limit() {
 fn consecutive_failures_end_the_task_and_blacklist_targets() {
     let world = World {
         keys: keys(),
-        target: "apple",
+        target: TargetSpec::Category("apple".into()),
         observations: vec![],
     };
     let r = run(
@@ -347,7 +393,7 @@ fn consecutive_failures_end_the_task_and_blacklist_targets() {
 fn open_becomes_reach_then_open() {
     let world = World {
         keys: keys(),
-        target: "apple",
+        target: TargetSpec::Category("apple".into()),
         observations: vec![],
     };
     let r = run(world, Box::new(Opener), GoalState::Succeeded, 8);

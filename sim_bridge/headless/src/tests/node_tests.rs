@@ -42,6 +42,8 @@ fn hallway_episode() -> Episode {
         prior: None,
         change: None,
         shortest_path: None,
+        instruction: None,
+        accept: Vec::new(),
     }
 }
 
