@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The test command: set-up (cached after the first run), then every test of the workspace
 # in the one optimised `ci` profile, so the world is compiled once, then the pybullet
-# bridge's tests (golden bytes against the Rust side, the simulator, the tick protocol).
+# bridge's tests (golden bytes against the Rust side, the simulator, the tick protocol, an
+# episode through zenoh, agreement with the headless sim, a bridge killed mid-episode).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
 cargo test --profile ci --workspace
 venv="${CMAR_VENV:-.venv}"
-"$venv/bin/python" -m pytest -q sim_bridge/pybullet/tests \
-  --ignore=sim_bridge/pybullet/tests/test_episode.py
+"$venv/bin/python" -m pytest -q sim_bridge/pybullet/tests

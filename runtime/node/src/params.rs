@@ -88,6 +88,9 @@ pub struct CameraParams {
     pub height_m: f64,
     /// Downward tilt of the head camera (degrees).
     pub tilt_deg: f64,
+    /// How far ahead of the base centre the camera sits (metres; the real Fetch head
+    /// camera: 0.17).
+    pub forward_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -275,6 +278,7 @@ impl Default for CameraParams {
             seen_max_depth: 5.0,
             height_m: 1.06,
             tilt_deg: 20.0,
+            forward_m: 0.0,
         }
     }
 }

@@ -175,6 +175,7 @@ pub struct Camera {
     intrinsics: Intrinsics,
     height: f64,
     tilt: f64,
+    forward: f64,
     max_depth: f32,
     /// Unit ray directions in the optical frame, row-major.
     rays: Vec<Vector3<f32>>,
@@ -195,6 +196,7 @@ impl Camera {
             intrinsics,
             height: p.height_m,
             tilt: p.tilt_deg.to_radians(),
+            forward: p.forward_m,
             max_depth: p.max_depth as f32,
             rays,
         }
@@ -216,9 +218,14 @@ impl Camera {
         // A positive rotation about +y pitches +x (forward) down.
         let tilt = Rotation3::from_axis_angle(&Vector3::y_axis(), self.tilt);
         let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), robot.yaw);
+        let (s, c) = robot.yaw.sin_cos();
         (
             yaw * tilt * mount,
-            Vector3::new(robot.x, robot.y, self.height),
+            Vector3::new(
+                robot.x + self.forward * c,
+                robot.y + self.forward * s,
+                self.height,
+            ),
         )
     }
 

@@ -2,16 +2,14 @@
 bridge as a separate process over one router. An IOS episode on the fixture house
 succeeds (remote/3: the remote is in the closed TV-stand drawer, behind closed doors
 on the way); three seeded episodes agree with the headless sim (`cmar episode
---executor zenoh`) within the tolerance below; a bridge killed mid-episode ends the
-episode as a failure naming it, and nothing hangs.
+--executor zenoh`, its camera on the same Fetch head mount) within the tolerance below; a
+bridge killed mid-episode ends the episode as a failure naming it, and nothing hangs.
 
 toothbrush/2 is not the success episode: the toothbrush is in the bathroom cabinet hung
 at 1.2-1.9 m, whose underside enters the real head camera's view (1.04 m up, 20° tilt,
 top ray 2.6° above the horizon) only from more than 3.5 m away, i.e. from outside the
-bathroom; whether it is ever detected hangs on the top pixel row. The headless sim's
-camera (1.06 m, at the base centre) sees it from 3.1 m. With the current stack the
-headless sim fails it too (stuck at the living-room doorway jamb), so it stays in the
-agreement set, where both fail.
+bathroom; whether it is ever detected hangs on the top pixel row. With the current stack
+the headless sim fails it too, so it stays in the agreement set, where both fail.
 
 The `cmar` binary is `$CMAR_BIN`, else `target/ci/cmar` (build it first); it runs from the
 repo root and uses the venv's Python for the bridge (`$CMAR_VENV`, else `.venv`).
@@ -33,15 +31,17 @@ CMAR = Path(os.environ.get("CMAR_BIN", REPO / "target" / "ci" / "cmar"))
 
 # pybullet vs headless: success must agree. When the headless episode succeeds, the same
 # decisions are expected (the same containers opened, so OI agrees within 1) and distance
-# within 20 %: the pybullet head camera sits on the real Fetch head (0.17 m ahead of the
-# base centre, 1.04 m up with the 20° tilt) and the base collides with pybullet's Fetch
-# cylinder (effective radius 0.300 +- 0.005 m against the headless 0.30 m circle), so
-# maps, paths and distances differ a little. A failed episode's OI and DT only say where
-# the stack gave up (SPL is 0 either way), so they are not compared.
-# Measured (frozen binary of 2200f06, greedy; headless vs pybullet; success, OI, DT):
-#   toothbrush/2  False 2 15.95 m  vs  False 11 60.70 m  (both fail: compared on success)
-#   spoon/1       True 12 57.67 m  vs  True   7 17.06 m  (NOT within tolerance, see report)
-#   remote/3      True  9 25.00 m  vs  True  10 27.69 m  (+1 OI, +10.8 % DT)
+# within 20 %. The headless run renders from the real Fetch head-camera mount that the
+# pybullet camera has (0.17 m ahead of the base centre, 1.039 m up, 20° tilt: see
+# `fetch_mount_params`); with its default mount at the base centre one different early
+# sighting reroutes a whole episode (greedy spoon/1: OI 12 / 57.7 m vs 7 / 17.1 m). What
+# is left differs a little: pybullet's Fetch collision cylinder (0.300 +- 0.005 m against
+# the headless 0.30 m circle), its renderer and its kinematics. A failed episode's OI and
+# DT only say where the stack gave up (SPL is 0 either way), so they are not compared.
+# Measured (greedy; headless with the Fetch mount vs pybullet; success, OI, DT):
+#   toothbrush/2  False 3 23.02 m  vs  False 11 60.70 m  (both fail: compared on success)
+#   spoon/1       True  7 15.48 m  vs  True   7 17.06 m  (+10.2 % DT)
+#   remote/3      True 10 31.04 m  vs  True  10 27.69 m  (-10.8 % DT)
 OI_TOLERANCE = 1
 DT_TOLERANCE = 0.20
 EPISODE_TIMEOUT = 240
@@ -63,8 +63,21 @@ def pybullet(target, seed):
     return cmar("up", "--bridge", "pybullet", "--target", target, "--seed", str(seed), "--planner", "greedy", "--json")
 
 
-def headless(target, seed):
-    return cmar("episode", "--executor", "zenoh", "--target", target, "--seed", str(seed), "--planner", "greedy", "--json")
+def fetch_mount_params(tmp_path):
+    """config/cmar.toml with the headless camera on the real Fetch head mount."""
+    text = (REPO / "config" / "cmar.toml").read_text()
+    for key, value in (("forward_m", "0.17"), ("height_m", "1.039")):
+        lines = [l for l in text.splitlines() if l.startswith(f"{key} =")]
+        assert len(lines) == 1, f"config/cmar.toml: expected one `{key} =` line"
+        text = text.replace(lines[0], f"{key} = {value}")
+    path = tmp_path / "fetch-mount.toml"
+    path.write_text(text)
+    return path
+
+
+def headless(target, seed, params=None):
+    extra = ["--params", str(params)] if params else []
+    return cmar("episode", "--executor", "zenoh", "--target", target, "--seed", str(seed), "--planner", "greedy", "--json", *extra)
 
 
 def camera_rate(stderr):
@@ -88,8 +101,8 @@ SEEDED = [("toothbrush", 2), ("spoon", 1), ("remote", 3)]
 
 
 @pytest.mark.parametrize("target,seed", SEEDED, ids=[f"{t}-{s}" for t, s in SEEDED])
-def test_seeded_episodes_agree_with_the_headless_sim(target, seed):
-    hb, _ = headless(target, seed)
+def test_seeded_episodes_agree_with_the_headless_sim(target, seed, tmp_path):
+    hb, _ = headless(target, seed, fetch_mount_params(tmp_path))
     pb, err = pybullet(target, seed)
     print(f"\n{target}/{seed}")
     for name, o in (("headless", hb), ("pybullet", pb)):

@@ -69,6 +69,21 @@ fn camera_pose_is_the_optical_frame() {
     let right = q * nalgebra::Vector3::x();
     assert!(right.x > 0.99, "{right:?}");
     assert!((pose.translation[2] - Params::default().camera.height_m).abs() < 1e-12);
+    assert!((pose.translation[0] - 1.0).abs() < 1e-12 && (pose.translation[1] - 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_camera_mounted_ahead_of_the_base_moves_with_its_heading() {
+    let mut p = Params::default().camera;
+    p.forward_m = 0.17;
+    let cam = Camera::new(&p);
+    let t = cam
+        .pose(Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2))
+        .translation;
+    assert!(
+        (t[0] - 1.0).abs() < 1e-12 && (t[1] - 2.17).abs() < 1e-12,
+        "{t:?}"
+    );
 }
 
 const CABINET: &str = r#"[
