@@ -10,7 +10,7 @@ use std::time::Instant;
 use cmar_node::params::CommonsenseParams;
 use serde::Serialize;
 
-use crate::embed::{model_dir, Embeddings};
+use crate::embed::{model_dir, Embeddings, BATCH};
 use crate::embedded::EmbeddedReasoner;
 use crate::error::Result;
 use crate::eval::{placement_accuracy, PlacementScore};
@@ -47,6 +47,8 @@ pub struct BenchReport {
     pub model_dir: PathBuf,
     pub model_load_ms: f64,
     pub embed: Latency,
+    /// Per phrase, embedding `BATCH` phrases per forward pass (time of a batch / its size).
+    pub embed_batched: Latency,
     pub cached_lookup_ns: f64,
     pub slots: usize,
     pub min_share: f64,
@@ -97,6 +99,15 @@ pub fn run(
         ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
     ms.sort_by(f64::total_cmp);
+    let mut batched = Vec::new();
+    for chunk in texts.chunks(BATCH) {
+        let refs: Vec<&str> = chunk.iter().map(String::as_str).collect();
+        let t = Instant::now();
+        emb.embed_batch_uncached(&refs)?;
+        let per = t.elapsed().as_secs_f64() * 1e3 / refs.len() as f64;
+        batched.extend(std::iter::repeat_n(per, refs.len()));
+    }
+    batched.sort_by(f64::total_cmp);
     for p in &texts {
         emb.get(p)?;
     }
@@ -121,6 +132,12 @@ pub fn run(
             p50_ms: percentile(&ms, 0.5),
             p90_ms: percentile(&ms, 0.9),
             max_ms: percentile(&ms, 1.0),
+        },
+        embed_batched: Latency {
+            n: batched.len(),
+            p50_ms: percentile(&batched, 0.5),
+            p90_ms: percentile(&batched, 0.9),
+            max_ms: percentile(&batched, 1.0),
         },
         cached_lookup_ns,
         slots: train.slots().len(),
@@ -150,6 +167,15 @@ impl fmt::Display for BenchReport {
             f,
             "  embedding per phrase (n={})  p50 {:.2} ms  p90 {:.2} ms  max {:.2} ms  (goal p50 < 10 ms: {})",
             e.n,
+            e.p50_ms,
+            e.p90_ms,
+            e.max_ms,
+            if e.p50_ms < 10.0 { "met" } else { "MISSED" }
+        )?;
+        let e = &self.embed_batched;
+        writeln!(
+            f,
+            "  same, {BATCH} per forward pass  p50 {:.2} ms  p90 {:.2} ms  max {:.2} ms  (goal p50 < 10 ms: {})",
             e.p50_ms,
             e.p90_ms,
             e.max_ms,

@@ -21,6 +21,9 @@ pub const MODEL_SHA256: &str = "53aa51172d142c89d9012cce15ae4d6cc0ca689589511437
 /// MiniLM's trained sequence length (sentence_bert_config.json).
 const MAX_TOKENS: usize = 256;
 
+/// Phrases per forward pass when prefetching.
+pub const BATCH: usize = 32;
+
 /// Where the weights are: `configured` if not empty, else `$CMAR_CACHE/minilm`, else the
 /// repository's `.cache/minilm` (the working directory's, then the build tree's).
 pub fn model_dir(configured: &str) -> PathBuf {
@@ -101,15 +104,58 @@ impl MiniLm {
 
     /// The unit-length embedding of one phrase.
     pub fn embed(&self, text: &str) -> Result<Vec<f32>> {
-        let enc = self
-            .tokenizer
-            .encode(text, true)
-            .map_err(|e| CommonsenseError::Tokenizer(e.to_string()))?;
+        let mut out = self.embed_batch(&[text])?;
+        Ok(out.pop().unwrap_or_default())
+    }
+
+    /// The unit-length embeddings of several phrases in one forward pass: shorter ones are
+    /// padded and masked out of both attention and pooling, so each equals its single
+    /// embedding (tested), while the weights are read once for the whole batch — the
+    /// cost of a short phrase is mostly reading them.
+    pub fn embed_batch(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+        if texts.is_empty() {
+            return Ok(Vec::new());
+        }
         let m = |e: candle_core::Error| CommonsenseError::Model(e.to_string());
-        let n = enc.get_ids().len();
-        let ids = Tensor::from_slice(enc.get_ids(), (1, n), &self.device).map_err(m)?;
-        let types = Tensor::from_slice(enc.get_type_ids(), (1, n), &self.device).map_err(m)?;
-        let mask = Tensor::from_slice(enc.get_attention_mask(), (1, n), &self.device).map_err(m)?;
+        let mut encs = Vec::with_capacity(texts.len());
+        for t in texts {
+            encs.push(
+                self.tokenizer
+                    .encode(*t, true)
+                    .map_err(|e| CommonsenseError::Tokenizer(e.to_string()))?,
+            );
+        }
+        let n = encs.iter().map(|e| e.get_ids().len()).max().unwrap_or(0);
+        let b = encs.len();
+        let (mut ids, mut types, mut mask) = (
+            Vec::with_capacity(b * n),
+            Vec::with_capacity(b * n),
+            Vec::with_capacity(b * n),
+        );
+        for e in &encs {
+            let pad = n - e.get_ids().len();
+            ids.extend(
+                e.get_ids()
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0, pad)),
+            );
+            types.extend(
+                e.get_type_ids()
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0, pad)),
+            );
+            mask.extend(
+                e.get_attention_mask()
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0, pad)),
+            );
+        }
+        let ids = Tensor::from_vec(ids, (b, n), &self.device).map_err(m)?;
+        let types = Tensor::from_vec(types, (b, n), &self.device).map_err(m)?;
+        let mask = Tensor::from_vec(mask, (b, n), &self.device).map_err(m)?;
         let hidden = self.model.forward(&ids, &types, Some(&mask)).map_err(m)?;
         // Mean pooling over the tokens the mask keeps.
         let maskf = mask
@@ -120,8 +166,8 @@ impl MiniLm {
         let summed = hidden.broadcast_mul(&maskf).map_err(m)?.sum(1).map_err(m)?;
         let count = maskf.sum(1).map_err(m)?;
         let mean = summed.broadcast_div(&count).map_err(m)?;
-        let v: Vec<f32> = mean.squeeze(0).map_err(m)?.to_vec1().map_err(m)?;
-        Ok(normalise(v))
+        let rows: Vec<Vec<f32>> = mean.to_vec2().map_err(m)?;
+        Ok(rows.into_iter().map(normalise).collect())
     }
 }
 
@@ -170,6 +216,33 @@ impl Embeddings {
         let v: Arc<[f32]> = self.model.embed(text)?.into();
         self.lock().insert(text.to_string(), v.clone());
         Ok(v)
+    }
+
+    /// Embeds the phrases not cached yet, in batches of `BATCH`, and caches them.
+    pub fn prefetch(&self, texts: &[&str]) -> Result<()> {
+        let mut missing: Vec<&str> = {
+            let cache = self.lock();
+            texts
+                .iter()
+                .copied()
+                .filter(|t| !cache.contains_key(*t))
+                .collect()
+        };
+        missing.sort_unstable();
+        missing.dedup();
+        for chunk in missing.chunks(BATCH) {
+            let vs = self.model.embed_batch(chunk)?;
+            let mut cache = self.lock();
+            for (t, v) in chunk.iter().zip(vs) {
+                cache.insert(t.to_string(), v.into());
+            }
+        }
+        Ok(())
+    }
+
+    /// Embeds without the cache, in one batch (latency measurements).
+    pub fn embed_batch_uncached(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+        self.model.embed_batch(texts)
     }
 
     pub fn cos(&self, a: &str, b: &str) -> Result<f64> {

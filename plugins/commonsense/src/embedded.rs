@@ -145,11 +145,12 @@ impl EmbeddedReasoner {
         if let Some(v) = self.table_objects.get() {
             return Ok(v);
         }
-        let v = self
-            .table
-            .objects()
+        let phrases: Vec<String> = self.table.objects().iter().map(|o| phrase(o)).collect();
+        self.emb
+            .prefetch(&phrases.iter().map(String::as_str).collect::<Vec<_>>())?;
+        let v = phrases
             .iter()
-            .map(|o| self.emb.get(&phrase(o)))
+            .map(|p| self.emb.get(p))
             .collect::<Result<Vec<_>>>()?;
         Ok(self.table_objects.get_or_init(|| v))
     }
@@ -300,6 +301,16 @@ impl EmbeddedReasoner {
 
     fn classify(&self, names: &[String]) -> Result<Vec<Classified>> {
         let vocab_c: Vec<String> = self.table.receptacles().iter().map(|r| phrase(r)).collect();
+        // One batched pass for every phrase this answer may compare.
+        let asked: Vec<String> = names.iter().map(|n| phrase(n)).collect();
+        let table_objects: Vec<String> = self.table.objects().iter().map(|o| phrase(o)).collect();
+        let all: Vec<&str> = vocab_c
+            .iter()
+            .chain(&asked)
+            .chain(&table_objects)
+            .map(String::as_str)
+            .collect();
+        self.emb.prefetch(&all)?;
         let mut out = Vec::with_capacity(names.len());
         for name in names {
             let role = if normalize::receptacle(name, self.table.receptacles()).is_some() {

@@ -62,6 +62,11 @@ pub struct Kinds {
 
 impl Kinds {
     pub fn build(emb: &Embeddings) -> Result<Self> {
+        let all: Vec<&str> = KINDS
+            .iter()
+            .flat_map(|(name, examples)| std::iter::once(*name).chain(examples.iter().copied()))
+            .collect();
+        emb.prefetch(&all)?;
         let mut centroids = Vec::with_capacity(KINDS.len());
         for (name, examples) in KINDS {
             let mut sum = emb.get(name)?.to_vec();

@@ -327,3 +327,22 @@ fn instructions_are_grounded_to_movables_only() {
         assert!(!food.contains(&never.to_string()), "food: {food:?}");
     }
 }
+
+#[test]
+fn a_batch_embeds_each_phrase_as_alone() {
+    let r = embedded_or_skip!();
+    let e = r.embeddings();
+    let texts = [
+        "mug",
+        "kitchen cabinet",
+        "a very long phrase about a bedside table lamp",
+    ];
+    let batch = e.embed_batch_uncached(&texts).unwrap();
+    for (t, b) in texts.iter().zip(&batch) {
+        let single = e.embed_uncached(t).unwrap();
+        let cos = cmar_commonsense::embed::cosine(&single, b);
+        assert!(cos > 0.9999, "{t}: cosine {cos} between batched and single");
+    }
+    e.prefetch(&texts).unwrap();
+    assert!(e.cached() >= texts.len());
+}
