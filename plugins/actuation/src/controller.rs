@@ -30,7 +30,11 @@ impl Limits {
 /// Controller shape; the defaults suit the Fetch at 10 Hz.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
-    /// Pure-pursuit lookahead along the path (metres).
+    /// Pure-pursuit lookahead along the path (metres). Short, because the planner keeps
+    /// only `map.inflation` (5 cm) beyond the footprint and a longer carrot cuts corners
+    /// into door jambs: on the train houses (`cmar bench ios --houses train --episodes 3
+    /// --methods greedy,cmar`) 0.45 m left 5 of 48 episodes stalled ("no progress"),
+    /// 0.25 m none (SR greedy 79 -> 96 %, CMAR 71 -> 92 %); 0.15 m lowered SPL again.
     pub lookahead: f64,
     /// Angular velocity per radian of heading error.
     pub heading: f64,
@@ -44,7 +48,7 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Self {
-            lookahead: 0.45,
+            lookahead: 0.25,
             heading: 2.5,
             turn_in_place: 0.7,
             brake_share: 0.8,
