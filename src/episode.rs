@@ -159,7 +159,7 @@ pub(crate) fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episod
             // The start is drawn away from the first accepted category in the scene.
             let first = accepted
                 .iter()
-                .find(|c| scene.objects.iter().any(|o| &o.category == *c))
+                .find(|c| scene.has_category(c))
                 .cloned()
                 .ok_or_else(|| {
                     anyhow!(

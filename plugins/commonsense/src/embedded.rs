@@ -300,38 +300,49 @@ impl EmbeddedReasoner {
     }
 
     fn classify(&self, names: &[String]) -> Result<Vec<Classified>> {
-        let vocab_c: Vec<String> = self.table.receptacles().iter().map(|r| phrase(r)).collect();
-        // One batched pass for every phrase this answer may compare.
-        let asked: Vec<String> = names.iter().map(|n| phrase(n)).collect();
-        let table_objects: Vec<String> = self.table.objects().iter().map(|o| phrase(o)).collect();
-        let all: Vec<&str> = vocab_c
+        // Names the table knows, by name; the rest by their nearest vocabulary.
+        let known = |name: &str| {
+            if normalize::receptacle(name, self.table.receptacles()).is_some() {
+                Some(ObjectRole::Container)
+            } else if normalize::object(name, |k| self.table.object_key(k)).is_some() {
+                Some(ObjectRole::Movable)
+            } else {
+                None
+            }
+        };
+        let unknown: Vec<String> = names
             .iter()
-            .chain(&asked)
-            .chain(&table_objects)
-            .map(String::as_str)
+            .filter(|n| known(n).is_none())
+            .map(|n| phrase(n))
             .collect();
-        self.emb.prefetch(&all)?;
+        let vocab_c: Vec<String> = self.table.receptacles().iter().map(|r| phrase(r)).collect();
+        if !unknown.is_empty() {
+            // One batched pass for every phrase the comparisons below need.
+            let all: Vec<&str> = vocab_c.iter().chain(&unknown).map(String::as_str).collect();
+            self.emb.prefetch(&all)?;
+        }
         let mut out = Vec::with_capacity(names.len());
         for name in names {
-            let role = if normalize::receptacle(name, self.table.receptacles()).is_some() {
-                ObjectRole::Container
-            } else if normalize::object(name, |k| self.table.object_key(k)).is_some() {
-                ObjectRole::Movable
-            } else {
-                // Nearest vocabulary: furniture the table places things on, or the things.
-                let p = phrase(name);
-                let mut best_c = f64::MIN;
-                for v in &vocab_c {
-                    best_c = best_c.max(self.emb.cos(&p, v)?);
-                }
-                let mut best_m = f64::MIN;
-                for o in self.table.objects() {
-                    best_m = best_m.max(self.emb.cos(&p, &phrase(o))?);
-                }
-                if best_c > best_m {
-                    ObjectRole::Container
-                } else {
-                    ObjectRole::Movable
+            let role = match known(name) {
+                Some(role) => role,
+                None => {
+                    // Furniture the table places things on, or the things.
+                    let p = phrase(name);
+                    let mut best_c = f64::MIN;
+                    for v in &vocab_c {
+                        best_c = best_c.max(self.emb.cos(&p, v)?);
+                    }
+                    let e = self.emb.get(&p)?;
+                    let best_m = self
+                        .table_object_embeddings()?
+                        .iter()
+                        .map(|o| cosine(&e, o))
+                        .fold(f64::MIN, f64::max);
+                    if best_c > best_m {
+                        ObjectRole::Container
+                    } else {
+                        ObjectRole::Movable
+                    }
                 }
             };
             out.push(Classified {

@@ -466,7 +466,7 @@ impl Node for PlannerNode {
             .query(self.keys.path())
     }
 
-    fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
+    fn on_input(&mut self, input: &Input, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
         match input.msg() {
             Msg::TaskRequest(req) if input.key == self.keys.task_request() => {
                 info!(target = ?req.target, "task requested");
@@ -488,8 +488,17 @@ impl Node for PlannerNode {
                 });
                 // Statuses of an earlier task's goals must not leak into this one.
                 self.statuses.clear();
-                if let Some(g) = self.grounding.as_mut() {
-                    g.reset();
+                match self.grounding.as_mut() {
+                    Some(g) => g.reset(),
+                    None if matches!(req.target, TargetSpec::Instruction(_)) => self.finish(
+                        TaskState::Failed(
+                            "instruction targets need a reasoner to ground them; this planner \
+                             has none"
+                                .into(),
+                        ),
+                        ctx,
+                    ),
+                    None => {}
                 }
             }
             Msg::ObjectObservations(obs) if input.key == self.keys.objects() => {
@@ -518,29 +527,17 @@ impl Node for PlannerNode {
         }
         self.apply_statuses(ctx);
         let running = self.task.as_ref().is_some_and(|t| !t.state.is_terminal());
-        let instruction = self
-            .task
-            .as_ref()
-            .is_some_and(|t| matches!(t.request.target, TargetSpec::Instruction(_)));
-        if running && instruction && self.grounding.is_none() {
-            self.finish(
-                TaskState::Failed(
-                    "instruction targets need a reasoner to ground them; this planner has none"
-                        .into(),
-                ),
-                ctx,
-            );
-        }
-        let running = self.task.as_ref().is_some_and(|t| !t.state.is_terminal());
         if running {
             self.ground();
             // Success is checked every tick, not only between steps: the paper stops the
             // search "immediately ... upon visual acquisition of the target".
-            let target = self.task.as_ref().map(|t| t.request.target.clone());
-            let grounded = self.grounded();
-            if let Some(instance) =
-                target.and_then(|t| first_seen_target(&t, &grounded, &self.objects))
-            {
+            let none = BTreeSet::new();
+            let grounded = self.grounding.as_ref().map_or(&none, |g| g.satisfying());
+            let seen = self
+                .task
+                .as_ref()
+                .and_then(|t| first_seen_target(&t.request.target, grounded, &self.objects));
+            if let Some(instance) = seen {
                 self.finish(
                     TaskState::Done {
                         instance: Some(instance),

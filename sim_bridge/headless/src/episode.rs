@@ -114,14 +114,14 @@ impl Episode {
         if !(s.x.is_finite() && s.y.is_finite() && s.yaw.is_finite()) {
             return Err(SpecError::invalid("start", "must be finite"));
         }
-        if !ep.scene.objects.iter().any(|o| o.category == ep.target) {
+        if !ep.scene.has_category(&ep.target) {
             return Err(SpecError::invalid(
                 "target",
                 format!("no object of category \"{}\" in the scene", ep.target),
             ));
         }
         for (i, a) in ep.accept.iter().enumerate() {
-            if !ep.scene.objects.iter().any(|o| &o.category == a) {
+            if !ep.scene.has_category(a) {
                 return Err(SpecError::invalid(
                     format!("accept[{i}]"),
                     format!("no object of category \"{a}\" in the scene"),
@@ -281,7 +281,7 @@ impl Episode {
     ) -> Result<Self, SpecError> {
         let present: Vec<String> = categories
             .iter()
-            .filter(|c| self.scene.objects.iter().any(|o| &o.category == *c))
+            .filter(|c| self.scene.has_category(c))
             .cloned()
             .collect();
         let Some((first, rest)) = present.split_first() else {

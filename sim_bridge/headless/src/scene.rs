@@ -234,6 +234,11 @@ impl Scene {
     }
 
     /// Index of the room whose polygon contains `p` (the first, if polygons overlap).
+    /// Whether some object of the scene is of `category`.
+    pub fn has_category(&self, category: &str) -> bool {
+        self.objects.iter().any(|o| o.category == category)
+    }
+
     pub fn room_at(&self, p: [f64; 2]) -> Option<usize> {
         self.rooms
             .iter()
