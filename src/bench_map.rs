@@ -299,8 +299,10 @@ fn export(dir: &Path, g: &GridGeometry, s: &Snapshot<'_>, params: &Params) -> Re
 struct Sample {
     frame: usize,
     bev_ms: f64,
+    /// Graph, door rooms, object nodes and labelled frontiers.
     graph_ms: f64,
-    frontier_ms: f64,
+    /// The constriction segmentation (Hydra baseline), for the agreement check.
+    constriction_ms: f64,
     nodes: usize,
     door_rooms: usize,
     constriction_rooms: usize,
@@ -310,7 +312,7 @@ struct Sample {
 
 impl Sample {
     fn total(&self) -> f64 {
-        self.bev_ms + self.graph_ms + self.frontier_ms
+        self.bev_ms + self.graph_ms + self.constriction_ms
     }
 }
 
@@ -356,18 +358,20 @@ pub fn run(args: &MapBenchArgs) -> Result<()> {
         let t0 = Instant::now();
         integrate(m, t)?;
         let t1 = Instant::now();
-        let topo = m.rebuild_topology().context("no map")?;
+        // The graph, door rooms and object nodes, with the frontiers found alongside and
+        // labelled after: what the mapping node does when a rebuild is due.
+        let frontiers = m.rebuild_with_frontiers().len();
         let t2 = Instant::now();
+        let topo = m.current_topology().context("no map")?;
         let (nodes, door_rooms) = (topo.graph.nodes.len(), topo.segmentation.rooms);
         let constriction_rooms = by_constriction(&topo.graph).rooms;
-        let frontiers = m.frontiers().len();
         let t3 = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         samples.push(Sample {
             frame: count,
             bev_ms: ms(t0, t1),
             graph_ms: ms(t1, t2),
-            frontier_ms: ms(t2, t3),
+            constriction_ms: ms(t2, t3),
             nodes,
             door_rooms,
             constriction_rooms,
@@ -393,13 +397,13 @@ pub fn run(args: &MapBenchArgs) -> Result<()> {
     );
     let col = |f: &dyn Fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
     println!(
-        "rust, {} timed frames: per frame p50 {:.2} ms p90 {:.2} ms (bev {:.2}, graph+rooms {:.2}, frontiers+constriction {:.2} p50)",
+        "rust, {} timed frames: per frame p50 {:.2} ms p90 {:.2} ms (bev {:.2}, graph + door rooms + frontiers {:.2}, constriction rooms {:.2} p50)",
         samples.len(),
         percentile(&col(&|s| s.total()), 0.5),
         percentile(&col(&|s| s.total()), 0.9),
         percentile(&col(&|s| s.bev_ms), 0.5),
         percentile(&col(&|s| s.graph_ms), 0.5),
-        percentile(&col(&|s| s.frontier_ms), 0.5),
+        percentile(&col(&|s| s.constriction_ms), 0.5),
     );
     if let Some(last) = samples.last() {
         println!(

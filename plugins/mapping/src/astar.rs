@@ -1,10 +1,15 @@
-//! Grid A* over the BEV map (the `pathfinding` crate's `astar`, 8-connected, octile
-//! heuristic) and line-of-sight pruning of its result. Costs follow MoMa-LLM: a free cell
+//! Grid A* over the BEV map (8-connected, octile heuristic) and line-of-sight pruning of
+//! its result. The search is the `pathfinding` crate's `astar` step for step — same heap
+//! order, same tie-breaking, so the same paths — on flat per-cell arrays reused between
+//! searches instead of a hash map per search, which made path queries most of an
+//! episode's cost. Costs follow MoMa-LLM: a free cell
 //! costs 1 per cell of step length, an unexplored cell 501, an inflated obstacle is
 //! forbidden. This module searches between given cells; choosing them is `planner`'s job.
 
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
 use cmar_msgs::Cell;
-use pathfinding::directed::astar::astar;
 
 use crate::bev::Bev;
 use crate::grid::{bresenham, supercover};
@@ -57,12 +62,71 @@ fn cost_of(t: Traversal) -> Option<u64> {
     }
 }
 
+/// Reusable buffers of the search: cost so far and parent of every cell, valid where
+/// `stamp` is the current search's `epoch`.
+#[derive(Debug, Clone, Default)]
+pub struct AstarScratch {
+    cost: Vec<u64>,
+    parent: Vec<u32>,
+    stamp: Vec<u32>,
+    epoch: u32,
+    heap: BinaryHeap<Open>,
+}
+
+impl AstarScratch {
+    fn reset(&mut self, n: usize) {
+        if self.stamp.len() != n {
+            self.cost = vec![0; n];
+            self.parent = vec![0; n];
+            self.stamp = vec![0; n];
+            self.epoch = 0;
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = 0);
+            self.epoch = 1;
+        }
+        self.heap.clear();
+    }
+}
+
+/// An open-list entry, ordered as `pathfinding`'s `SmallestCostHolder`: least estimate
+/// first, then the larger cost so far; the cell does not take part.
+#[derive(Debug, Clone, Copy)]
+struct Open {
+    estimate: u64,
+    cost: u64,
+    cell: u32,
+}
+
+impl PartialEq for Open {
+    fn eq(&self, other: &Self) -> bool {
+        self.estimate == other.estimate && self.cost == other.cost
+    }
+}
+
+impl Eq for Open {}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .estimate
+            .cmp(&self.estimate)
+            .then(self.cost.cmp(&other.cost))
+    }
+}
+
 /// The cheapest 8-connected cell path from `start` to `goal` (indices, both included),
 /// `None` when the goal cannot be reached. Entering a cell costs its cost times the step.
-pub fn search(bev: &Bev, start: usize, goal: usize) -> Option<Vec<usize>> {
+pub fn search(bev: &Bev, start: usize, goal: usize, s: &mut AstarScratch) -> Option<Vec<usize>> {
     let geom = *bev.geometry();
     let (gc, gr) = geom.cell_at(goal);
-    let goal = goal as u32;
     search_with(
         bev,
         start,
@@ -74,7 +138,8 @@ pub fn search(bev: &Bev, start: usize, goal: usize) -> Option<Vec<usize>> {
             );
             FREE_COST * (STRAIGHT * dx.max(dy) + (DIAGONAL - STRAIGHT) * dx.min(dy))
         },
-        |i| i as u32 == goal,
+        |i| i == goal,
+        s,
     )
 }
 
@@ -85,30 +150,58 @@ pub fn search_with(
     start: usize,
     mut heuristic: impl FnMut(usize) -> u64,
     mut success: impl FnMut(usize) -> bool,
+    s: &mut AstarScratch,
 ) -> Option<Vec<usize>> {
     let geom = *bev.geometry();
-    let successors = |&i: &u32| {
-        let (c, r) = geom.cell_at(i as usize);
-        let mut out = [(0u32, 0u64); 8];
-        let mut n = 0;
+    s.reset(geom.len());
+    let epoch = s.epoch;
+    s.stamp[start] = epoch;
+    s.cost[start] = 0;
+    s.parent[start] = u32::MAX;
+    s.heap.push(Open {
+        estimate: 0,
+        cost: 0,
+        cell: start as u32,
+    });
+    while let Some(Open { cost, cell, .. }) = s.heap.pop() {
+        let i = cell as usize;
+        if success(i) {
+            let mut path = vec![i];
+            let mut at = s.parent[i];
+            while at != u32::MAX {
+                path.push(at as usize);
+                at = s.parent[at as usize];
+            }
+            path.reverse();
+            return Some(path);
+        }
+        // A cell is pushed again when a cheaper way to it is found: skip the stale ones.
+        if cost > s.cost[i] {
+            continue;
+        }
+        let (c, r) = geom.cell_at(i);
         for (dx, dy, step) in NEIGHBOURS {
             let Some(j) = geom.index_checked((c + dx, r + dy)) else {
                 continue;
             };
-            if let Some(cost) = cost_of(traversal(bev, j)) {
-                out[n] = (j as u32, cost * step);
-                n += 1;
+            let Some(unit) = cost_of(traversal(bev, j)) else {
+                continue;
+            };
+            let new_cost = cost + unit * step;
+            if s.stamp[j] == epoch && s.cost[j] <= new_cost {
+                continue;
             }
+            s.stamp[j] = epoch;
+            s.cost[j] = new_cost;
+            s.parent[j] = cell;
+            s.heap.push(Open {
+                estimate: new_cost + heuristic(j),
+                cost: new_cost,
+                cell: j as u32,
+            });
         }
-        out.into_iter().take(n)
-    };
-    let (path, _cost) = astar(
-        &(start as u32),
-        successors,
-        |&i| heuristic(i as usize),
-        |&i| success(i as usize),
-    )?;
-    Some(path.into_iter().map(|i| i as usize).collect())
+    }
+    None
 }
 
 /// A lower bound, in search cost units, of travelling `metres` (free cells, straight).
@@ -168,4 +261,69 @@ pub fn prune(bev: &Bev, path: &[usize]) -> Vec<usize> {
         anchor = best;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bev::BevConfig;
+
+    /// The `pathfinding` crate's search, as this module used it before: the reference.
+    fn reference(bev: &Bev, start: usize, goal: usize) -> Option<Vec<usize>> {
+        let geom = *bev.geometry();
+        let (gc, gr) = geom.cell_at(goal);
+        let successors = |&i: &usize| {
+            let (c, r) = geom.cell_at(i);
+            NEIGHBOURS
+                .iter()
+                .filter_map(|&(dx, dy, step)| {
+                    let j = geom.index_checked((c + dx, r + dy))?;
+                    cost_of(traversal(bev, j)).map(|cost| (j, cost * step))
+                })
+                .collect::<Vec<_>>()
+        };
+        let heuristic = |&i: &usize| {
+            let (c, r) = geom.cell_at(i);
+            let (dx, dy) = (
+                (c - gc).unsigned_abs() as u64,
+                (r - gr).unsigned_abs() as u64,
+            );
+            FREE_COST * (STRAIGHT * dx.max(dy) + (DIAGONAL - STRAIGHT) * dx.min(dy))
+        };
+        pathfinding::directed::astar::astar(&start, successors, heuristic, |&i| i == goal)
+            .map(|(p, _)| p)
+    }
+
+    #[test]
+    fn same_paths_as_the_pathfinding_crate() {
+        let cfg = BevConfig {
+            resolution: 0.1,
+            extent_m: 4.0,
+            obstacle_min_z: 0.1,
+            obstacle_max_z: 1.5,
+            max_depth: 5.0,
+            inflation_radius: 0.0,
+        };
+        let mut bev = Bev::new(cfg, [0.0, 0.0]);
+        let geom = *bev.geometry();
+        // A deterministic scatter of free, unexplored and occupied cells: many equal-cost
+        // routes, so tie-breaking shows.
+        for i in 0..geom.len() {
+            let cell = match (i * 7919 + 17) % 11 {
+                0..=1 => Cell::Occupied,
+                2..=4 => Cell::Unexplored,
+                _ => Cell::Free,
+            };
+            bev.set(geom.cell_at(i), cell);
+        }
+        let mut s = AstarScratch::default();
+        let mut found = 0;
+        for k in 0..60 {
+            let (a, b) = ((k * 131 + 7) % geom.len(), (k * 977 + 301) % geom.len());
+            let (ours, theirs) = (search(&bev, a, b, &mut s), reference(&bev, a, b));
+            found += ours.is_some() as usize;
+            assert_eq!(ours, theirs, "search {a} -> {b}");
+        }
+        assert!(found > 20, "most pairs connect: {found}");
+    }
 }

@@ -120,6 +120,11 @@ impl Bev {
         self.cells[index]
     }
 
+    /// All cells, row-major.
+    pub fn cells(&self) -> &[Cell] {
+        &self.cells
+    }
+
     /// The cell at `xy`, `None` outside the grid.
     pub fn get(&self, xy: CellXY) -> Option<Cell> {
         self.geom.index_checked(xy).map(|i| self.cells[i])

@@ -61,6 +61,38 @@ impl FrontierScratch {
     }
 }
 
+/// A free cell with an unexplored 4-neighbour and no occupied 8-neighbour.
+fn is_frontier(cells: &[Cell], gw: usize, gh: usize, i: usize) -> bool {
+    let (c, r) = (i % gw, i / gw);
+    if c == 0 || r == 0 || c + 1 == gw || r + 1 == gh {
+        // On the rim of the grid: bounds-checked neighbours.
+        let at = |(dx, dy): (i32, i32)| {
+            let (x, y) = (c as i64 + dx as i64, r as i64 + dy as i64);
+            (x >= 0 && y >= 0 && x < gw as i64 && y < gh as i64)
+                .then(|| cells[y as usize * gw + x as usize])
+        };
+        return N4.iter().any(|&d| at(d) == Some(Cell::Unexplored))
+            && N8.iter().all(|&d| at(d) != Some(Cell::Occupied));
+    }
+    // Most free cells have no unexplored 4-neighbour: test that first.
+    let unexplored = |j: usize| cells[j] == Cell::Unexplored;
+    if !(unexplored(i - 1) || unexplored(i + 1) || unexplored(i - gw) || unexplored(i + gw)) {
+        return false;
+    }
+    [
+        i - gw - 1,
+        i - gw,
+        i - gw + 1,
+        i - 1,
+        i + 1,
+        i + gw - 1,
+        i + gw,
+        i + gw + 1,
+    ]
+    .iter()
+    .all(|&j| cells[j] != Cell::Occupied)
+}
+
 fn seed(bev: &Bev, robot: [f64; 2]) -> Option<usize> {
     let geom = bev.geometry();
     let (c, r) = geom.cell_of(robot);
@@ -91,8 +123,45 @@ pub fn extract_with(
     bev: &Bev,
     robot: [f64; 2],
     s: &mut FrontierScratch,
+    label: impl FnMut(&[u32], usize) -> (FrontierKind, Option<u32>),
+) -> Vec<Frontier> {
+    let found = clusters(bev, robot, s);
+    label_clusters(bev, &found, label)
+}
+
+/// One frontier before labelling: its cells (grid indices, sorted) and their medoid.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cluster {
+    pub cells: Vec<u32>,
+    pub medoid: usize,
+}
+
+/// The frontiers of [`clusters`], numbered in their order, labelled by `label`.
+pub fn label_clusters(
+    bev: &Bev,
+    clusters: &[Cluster],
     mut label: impl FnMut(&[u32], usize) -> (FrontierKind, Option<u32>),
 ) -> Vec<Frontier> {
+    let geom = bev.geometry();
+    clusters
+        .iter()
+        .enumerate()
+        .map(|(id, c)| {
+            let (kind, room) = label(&c.cells, c.medoid);
+            Frontier {
+                id: id as u32,
+                centre: geom.centre_of(geom.cell_at(c.medoid)),
+                cells: c.cells.len() as u32,
+                kind,
+                room,
+            }
+        })
+        .collect()
+}
+
+/// The frontier clusters reachable from `robot`, in row-major order of their first cell:
+/// everything [`extract_with`] does but the labels, which need the topology.
+pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Cluster> {
     let geom = *bev.geometry();
     s.reset(geom.len());
     let Some(start) = seed(bev, robot) else {
@@ -101,37 +170,55 @@ pub fn extract_with(
     let epoch = s.epoch;
     let at = |xy: CellXY| geom.index_checked(xy);
 
-    // Flood the free component, noting frontier cells on the way.
-    s.visited[start] = epoch;
+    // Flood the free component a row span at a time (a stack of span seeds; cells are
+    // read in memory order, which is what makes this fast), noting frontier cells.
+    let cells = bev.cells();
+    let (gw, gh) = (geom.width as usize, geom.height as usize);
+    let free = |i: usize| cells[i] == Cell::Free;
     s.queue.push(start as u32);
-    while let Some(i) = s.queue.pop() {
-        let xy = geom.cell_at(i as usize);
-        let mut near_unexplored = false;
-        let mut near_occupied = false;
-        for (k, (dx, dy)) in N8.iter().enumerate() {
-            let Some(j) = at((xy.0 + dx, xy.1 + dy)) else {
-                continue;
-            };
-            match bev.cell(j) {
-                Cell::Free => {
-                    if s.visited[j] != epoch {
-                        s.visited[j] = epoch;
-                        s.queue.push(j as u32);
-                    }
-                }
-                Cell::Unexplored => near_unexplored |= k < N4.len(),
-                Cell::Occupied => near_occupied = true,
+    while let Some(seed) = s.queue.pop() {
+        let seed = seed as usize;
+        if s.visited[seed] == epoch {
+            continue;
+        }
+        let row = seed - seed % gw;
+        let (mut a, mut b) = (seed, seed);
+        while a > row && free(a - 1) && s.visited[a - 1] != epoch {
+            a -= 1;
+        }
+        while b + 1 < row + gw && free(b + 1) && s.visited[b + 1] != epoch {
+            b += 1;
+        }
+        for i in a..=b {
+            s.visited[i] = epoch;
+            if is_frontier(cells, gw, gh, i) {
+                s.state[i] = 1;
+                s.cells.push(i as u32);
             }
         }
-        if near_unexplored && !near_occupied {
-            s.state[i as usize] = 1;
-            s.cells.push(i);
+        // Free runs of the rows above and below that touch the span, 8-connected.
+        let r = row / gw;
+        let (lo, hi) = (a.max(row + 1) - 1 - row, (b + 1).min(row + gw - 1) - row);
+        for other in [r.wrapping_sub(1), r + 1] {
+            if other >= gh {
+                continue;
+            }
+            let base = other * gw;
+            let mut in_run = false;
+            for x in lo..=hi {
+                let j = base + x;
+                let open = free(j) && s.visited[j] != epoch;
+                if open && !in_run {
+                    s.queue.push(j as u32);
+                }
+                in_run = open;
+            }
         }
     }
 
     // Cluster 8-connected, seeds in row-major order so ids do not depend on the flood.
     s.cells.sort_unstable();
-    let mut frontiers = Vec::new();
+    let mut found = Vec::new();
     for k in 0..s.cells.len() {
         let seed = s.cells[k] as usize;
         if s.state[seed] != 1 {
@@ -157,19 +244,15 @@ pub fn extract_with(
         }
         s.cluster.sort_unstable();
         let medoid = medoid(&geom, &s.cluster);
-        let (kind, room) = label(&s.cluster, medoid);
-        frontiers.push(Frontier {
-            id: frontiers.len() as u32,
-            centre: geom.centre_of(geom.cell_at(medoid)),
-            cells: s.cluster.len() as u32,
-            kind,
-            room,
+        found.push(Cluster {
+            cells: s.cluster.clone(),
+            medoid,
         });
     }
     for &i in &s.cells {
         s.state[i as usize] = 0;
     }
-    frontiers
+    found
 }
 
 /// The cluster cell with the least summed distance to the others (ties: lowest index).

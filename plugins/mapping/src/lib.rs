@@ -8,7 +8,6 @@
 pub mod astar;
 pub mod bev;
 pub mod components;
-pub mod edt;
 pub mod error;
 pub mod frontier;
 pub mod grid;

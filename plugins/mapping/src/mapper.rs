@@ -22,7 +22,7 @@ use cmar_perception::CameraModel;
 
 use crate::bev::{Bev, BevConfig, FrameStats};
 use crate::error::MapError;
-use crate::frontier::{extract_with, FrontierScratch};
+use crate::frontier::{clusters, label_clusters, Cluster, FrontierScratch};
 use crate::planner::{Goal, Planner};
 use crate::rooms::RoomSegmentation;
 use crate::topology::{ObjectPlace, Topology};
@@ -201,19 +201,38 @@ impl Mapper {
 
     /// Rebuilds the graph, rooms and object nodes now, whatever the schedule.
     pub fn rebuild_topology(&mut self) -> Option<&Topology> {
+        self.rebuild(false);
+        self.topo.as_ref()
+    }
+
+    /// As [`Self::rebuild_topology`], and the frontiers labelled with the new topology:
+    /// their clusters are found on a second thread while the graph is rebuilt.
+    pub fn rebuild_with_frontiers(&mut self) -> Vec<Frontier> {
+        match self.rebuild(true) {
+            Some(found) => self.label(&found),
+            None => Vec::new(),
+        }
+    }
+
+    /// The rebuild, with the frontier clusters when asked for.
+    fn rebuild(&mut self, with_frontiers: bool) -> Option<Vec<Cluster>> {
         let places = self.object_places();
         let doors = self.doors();
+        let from = self.frontier_origin()?;
         let bev = self.bev.as_ref()?;
-        self.topo = Some(Topology::build(
-            bev,
-            &places,
-            &doors,
+        let (mode, graph_scratch, scratch) = (
             self.cfg.segmentation,
             &mut self.graph_scratch,
-        ));
+            &mut self.scratch,
+        );
+        let (topo, found) = rayon::join(
+            || Topology::build(bev, &places, &doors, mode, graph_scratch),
+            || with_frontiers.then(|| clusters(bev, from, scratch)),
+        );
+        self.topo = Some(topo);
         self.topo_revision = Some((bev.revision(), self.objects_revision));
         self.frames_since_topo = 0;
-        self.topo.as_ref()
+        found
     }
 
     /// The last rebuilt topology, if any.
@@ -221,43 +240,57 @@ impl Mapper {
         self.topo.as_ref()
     }
 
-    /// Rebuilds when the schedule in the module doc says so.
-    fn refresh_topology(&mut self) {
-        let Some(bev) = &self.bev else { return };
+    /// Whether the schedule in the module doc asks for a rebuild.
+    fn rebuild_due(&self) -> bool {
+        let Some(bev) = &self.bev else { return false };
         let revision = (bev.revision(), self.objects_revision);
-        let due = self.topo.is_none()
+        self.topo.is_none()
             || (self.topo_revision != Some(revision)
-                && self.frames_since_topo >= self.cfg.graph_every_frames);
-        if due {
-            self.rebuild_topology();
-        }
+                && self.frames_since_topo >= self.cfg.graph_every_frames)
     }
 
-    /// Frontiers reachable from the robot (from the map centre before any pose),
-    /// labelled with the last topology (all `Within`, no room, before the first).
-    pub fn frontiers(&mut self) -> Vec<Frontier> {
-        let Some(bev) = &self.bev else {
-            return Vec::new();
-        };
-        let from = match self.robot {
+    /// Where the frontiers are reached from: the robot, or the map centre before any pose.
+    fn frontier_origin(&self) -> Option<[f64; 2]> {
+        let bev = self.bev.as_ref()?;
+        Some(match self.robot {
             Some(pose) => pose.xy(),
             None => {
                 let g = bev.geometry();
                 g.centre_of(((g.width / 2) as i32, (g.height / 2) as i32))
             }
+        })
+    }
+
+    /// Labels clusters with the last topology (all `Within`, no room, before the first).
+    fn label(&self, found: &[Cluster]) -> Vec<Frontier> {
+        let Some(bev) = &self.bev else {
+            return Vec::new();
         };
         let topo = self.topo.as_ref();
-        extract_with(bev, from, &mut self.scratch, |cells, medoid| match topo {
+        label_clusters(bev, found, |cells, medoid| match topo {
             Some(t) => t.label_frontier(bev, cells, medoid),
             None => (cmar_msgs::FrontierKind::Within, None),
         })
     }
 
+    /// Frontiers reachable from the robot (from the map centre before any pose),
+    /// labelled with the last topology (all `Within`, no room, before the first).
+    pub fn frontiers(&mut self) -> Vec<Frontier> {
+        let (Some(bev), Some(from)) = (&self.bev, self.frontier_origin()) else {
+            return Vec::new();
+        };
+        let found = clusters(bev, from, &mut self.scratch);
+        self.label(&found)
+    }
+
     /// The topology message: the graph, rooms and object nodes (rebuilt when due), the
     /// fresh frontiers and exploration progress.
     pub fn topology(&mut self, stamp: f64) -> MapTopology {
-        self.refresh_topology();
-        let frontiers = self.frontiers();
+        let frontiers = if self.rebuild_due() {
+            self.rebuild_with_frontiers()
+        } else {
+            self.frontiers()
+        };
         let explored = self.bev.as_ref().map_or(0.0, |b| b.explored_fraction());
         match &self.topo {
             Some(t) => t.to_msg(stamp, frontiers, explored),

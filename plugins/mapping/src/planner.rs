@@ -5,7 +5,9 @@
 
 use cmar_msgs::PathReply;
 
-use crate::astar::{metres_to_cost, prune, search, search_with, traversal, Traversal};
+use crate::astar::{
+    metres_to_cost, prune, search, search_with, traversal, AstarScratch, Traversal,
+};
 use crate::bev::Bev;
 use crate::components::Components;
 use crate::grid::CellXY;
@@ -43,6 +45,7 @@ pub enum Goal {
 #[derive(Debug, Clone)]
 pub struct Planner {
     components: Components,
+    astar: AstarScratch,
     /// Cell offsets within `SNAP_RADIUS_M`, nearest first (ties by row then column).
     snap: Vec<CellXY>,
 }
@@ -57,6 +60,7 @@ impl Planner {
         snap.sort_by_key(|&(dx, dy)| (dx * dx + dy * dy, dy, dx));
         Self {
             components: Components::default(),
+            astar: AstarScratch::default(),
             snap,
         }
     }
@@ -136,7 +140,7 @@ impl Planner {
             }
         };
         // Same component: A* cannot fail, and never floods the map looking.
-        let Some(cells) = search(bev, start, target) else {
+        let Some(cells) = search(bev, start, target, &mut self.astar) else {
             return none;
         };
         Self::reply(bev, from, start_moved, &cells, end)
@@ -145,7 +149,7 @@ impl Planner {
     /// The cheapest path to any cell of the best approach tier within `APPROACH_SLACK_M`
     /// of the nearest one (one multi-goal A*, its heuristic the distance still to go).
     fn plan_to_footprint(
-        &self,
+        &mut self,
         bev: &Bev,
         from: [f64; 2],
         (start, start_moved): (usize, bool),
@@ -166,15 +170,13 @@ impl Planner {
         }
         let geom = *bev.geometry();
         let dist = |i: usize| rect_distance(geom.centre_of(geom.cell_at(i)), min, max);
+        let components = &self.components;
         let cells = search_with(
             bev,
             start,
             |i| metres_to_cost(dist(i) - within, geom.resolution),
-            |i| {
-                traversal(bev, i) == class
-                    && dist(i) <= within
-                    && self.components.of(bev, i) == want
-            },
+            |i| traversal(bev, i) == class && dist(i) <= within && components.of(bev, i) == want,
+            &mut self.astar,
         );
         match cells {
             Some(cells) => Self::reply(bev, from, start_moved, &cells, None),

@@ -4,7 +4,8 @@
 //! team), so the Python reference gets the very same skeleton. Unlike the reference,
 //! which correlates the whole image twice per iteration, each subiteration here only
 //! re-examines the current border: pixels that were candidates and the neighbours of
-//! deleted ones, which is what keeps a rebuild within a few milliseconds.
+//! deleted ones, and keeps every pixel's neighbourhood code current as pixels go, which is
+//! what keeps a rebuild within a few milliseconds.
 
 /// Neighbourhood codes whose centre pixel the first subiteration deletes (G1 ∧ G2 ∧ G3).
 const G123: [u8; 37] = [
@@ -29,8 +30,12 @@ fn table(codes: &[u8]) -> [bool; 256] {
 #[derive(Debug, Clone, Default)]
 pub struct ThinScratch {
     img: Vec<u8>,
+    /// Neighbourhood code of every pixel, kept current as pixels are deleted, so testing a
+    /// candidate is one lookup.
+    code: Vec<u8>,
     mark: Vec<bool>,
     cand: Vec<u32>,
+    keep: Vec<u32>,
     del: Vec<u32>,
 }
 
@@ -39,45 +44,61 @@ pub struct ThinScratch {
 pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     let luts = [table(&G123), table(&G123P)];
     let pw = w + 2;
+    let len = pw * (h + 2);
     s.img.clear();
-    s.img.resize(pw * (h + 2), 0);
+    s.img.resize(len, 0);
+    s.code.clear();
+    s.code.resize(len, 0);
     s.mark.clear();
-    s.mark.resize(pw * (h + 2), false);
+    s.mark.resize(len, false);
     s.cand.clear();
     for r in 0..h {
-        for c in 0..w {
-            if mask[r * w + c] {
-                s.img[(r + 1) * pw + c + 1] = 1;
-            }
+        let dst = &mut s.img[(r + 1) * pw + 1..(r + 1) * pw + 1 + w];
+        for (d, &m) in dst.iter_mut().zip(&mask[r * w..(r + 1) * w]) {
+            *d = m as u8;
         }
     }
     // Bit k of a code is the neighbour at offset OFF[k], as skimage's correlation mask
-    // [[8, 4, 2], [16, 0, 1], [32, 64, 128]] (rows are y).
+    // [[8, 4, 2], [16, 0, 1], [32, 64, 128]] (rows are y); OFF[k + 4] = -OFF[k].
     let pwi = pw as isize;
     let off: [isize; 8] = [1, 1 - pwi, -pwi, -1 - pwi, -1, pwi - 1, pwi, pwi + 1];
-    let code = |img: &[u8], p: usize| -> usize {
-        let mut n = 0usize;
-        for (k, o) in off.iter().enumerate() {
-            n |= (img[(p as isize + o) as usize] as usize) << k;
-        }
-        n
-    };
+    // Codes of the whole image, a row at a time (vectorisable).
     for r in 1..=h {
-        for c in 1..=w {
-            let p = r * pw + c;
-            if s.img[p] == 1 && code(&s.img, p) != 255 {
-                s.mark[p] = true;
-                s.cand.push(p as u32);
-            }
+        let (up, mid, down) = (
+            &s.img[(r - 1) * pw..r * pw],
+            &s.img[r * pw..(r + 1) * pw],
+            &s.img[(r + 1) * pw..(r + 2) * pw],
+        );
+        let out = &mut s.code[r * pw + 1..r * pw + 1 + w];
+        for (c, o) in (1..=w).zip(out.iter_mut()) {
+            *o = mid[c + 1]
+                | up[c + 1] << 1
+                | up[c] << 2
+                | up[c - 1] << 3
+                | mid[c - 1] << 4
+                | down[c - 1] << 5
+                | down[c] << 6
+                | down[c + 1] << 7;
+        }
+    }
+    for p in 0..len {
+        if s.img[p] == 1 && s.code[p] != 255 {
+            s.mark[p] = true;
+            s.cand.push(p as u32);
         }
     }
     loop {
         let mut changed = false;
         for lut in &luts {
+            // Decide on the state before this subiteration (the algorithm is parallel),
+            // then delete.
             s.del.clear();
+            s.keep.clear();
             for &p in &s.cand {
-                if lut[code(&s.img, p as usize)] {
+                if lut[s.code[p as usize] as usize] {
                     s.del.push(p);
+                } else {
+                    s.keep.push(p);
                 }
             }
             if s.del.is_empty() {
@@ -88,25 +109,25 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
                 s.img[p as usize] = 0;
             }
             for &p in &s.del {
-                s.mark[p as usize] = false;
-                for o in off {
+                for (k, o) in off.iter().enumerate() {
                     let q = (p as isize + o) as usize;
+                    s.code[q] &= !(1u8 << ((k + 4) & 7));
                     if s.img[q] == 1 && !s.mark[q] {
                         s.mark[q] = true;
-                        s.cand.push(q as u32);
+                        s.keep.push(q as u32);
                     }
                 }
             }
-            let img = &s.img;
-            s.cand.retain(|&p| img[p as usize] == 1);
+            std::mem::swap(&mut s.cand, &mut s.keep);
         }
         if !changed {
             break;
         }
     }
     for r in 0..h {
-        for c in 0..w {
-            mask[r * w + c] = s.img[(r + 1) * pw + c + 1] == 1;
+        let src = &s.img[(r + 1) * pw + 1..(r + 1) * pw + 1 + w];
+        for (m, &v) in mask[r * w..(r + 1) * w].iter_mut().zip(src) {
+            *m = v == 1;
         }
     }
 }

@@ -3,7 +3,7 @@
 //! frontier leads out of its room. Built at once by [`Topology::build`]; the mapper keeps
 //! it until the next rebuild and labels each frame's fresh frontiers with it.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 
 use cmar_msgs::{Cell, Frontier, FrontierKind, GraphEdge, GraphNode, MapRoom, MapTopology};
 
@@ -41,54 +41,59 @@ struct Footprints {
 const UNLABELLED: u32 = u32::MAX;
 
 impl Footprints {
-    fn build(bev: &Bev, graph: &VoronoiGraph, seg: &Segmentation, crop: Option<Crop>) -> Self {
+    /// From the crop's cells (row-major, as the graph rebuild left them).
+    fn build(cells: &[Cell], graph: &VoronoiGraph, seg: &Segmentation, crop: Option<Crop>) -> Self {
         let Some(crop) = crop else {
             return Self::default();
         };
-        let geom = *bev.geometry();
-        let (w, h) = (crop.w as i32, crop.h as i32);
-        let n = crop.w * crop.h;
-        let cell = |i: usize| bev.cell(geom.index(crop.grid_cell(i)));
-        // Explored cells take the room of the nearest node (breadth-first, 8-connected).
+        let (w, h) = (crop.w, crop.h);
+        let n = w * h;
+        debug_assert_eq!(cells.len(), n);
+        // Explored cells take the room of the nearest node (breadth-first, 8-connected;
+        // a Vec read from `head` is the FIFO).
         let mut room = vec![UNLABELLED; n];
         let mut seen = vec![false; n];
-        let mut queue = VecDeque::new();
+        let mut queue: Vec<u32> = Vec::with_capacity(n / 2);
         for (k, node) in graph.nodes.iter().enumerate() {
             let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
-            let i = (r * w + c) as usize;
+            let i = r as usize * w + c as usize;
             if let Some(rm) = seg.room_of[k] {
                 if !seen[i] {
                     seen[i] = true;
                     room[i] = rm;
-                    queue.push_back(i);
+                    queue.push(i as u32);
                 }
             }
         }
-        while let Some(i) = queue.pop_front() {
-            let (c, r) = ((i % crop.w) as i32, (i / crop.w) as i32);
-            for (dc, dr) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (-1, 1),
-                (1, -1),
-                (-1, -1),
-            ] {
-                let (x, y) = (c + dc, r + dr);
-                if x < 0 || y < 0 || x >= w || y >= h {
+        let mut head = 0;
+        while head < queue.len() {
+            let i = queue[head] as usize;
+            head += 1;
+            let (c, r) = (i % w, i / w);
+            let (west, east) = (c > 0, c + 1 < w);
+            let (down, up) = (r > 0, r + 1 < h);
+            // (dc, dr) = (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1);
+            // indices wrap where they are outside and never read.
+            let around = [
+                (east, i.wrapping_add(1)),
+                (west, i.wrapping_sub(1)),
+                (up, i.wrapping_add(w)),
+                (down, i.wrapping_sub(w)),
+                (east && up, i.wrapping_add(w + 1)),
+                (west && up, i.wrapping_add(w).wrapping_sub(1)),
+                (east && down, i.wrapping_sub(w).wrapping_add(1)),
+                (west && down, i.wrapping_sub(w + 1)),
+            ];
+            for (inside, j) in around {
+                if !inside || seen[j] || cells[j] == Cell::Unexplored {
                     continue;
                 }
-                let j = (y * w + x) as usize;
-                if !seen[j] && cell(j) != Cell::Unexplored {
-                    seen[j] = true;
-                    room[j] = room[i];
-                    // Occupied cells are labelled but do not pass the label on: a wall
-                    // belongs to the room that reached it first, not to both sides.
-                    if cell(j) == Cell::Free {
-                        queue.push_back(j);
-                    }
+                seen[j] = true;
+                room[j] = room[i];
+                // Occupied cells are labelled but do not pass the label on: a wall
+                // belongs to the room that reached it first, not to both sides.
+                if cells[j] == Cell::Free {
+                    queue.push(j as u32);
                 }
             }
         }
@@ -99,28 +104,32 @@ impl Footprints {
             rim: Vec::new(),
             rooms: Vec::new(),
         };
-        let mut stack = Vec::new();
+        let mut stack = queue;
+        stack.clear();
         for s in 0..n {
-            if fp.region[s] != UNLABELLED || cell(s) != Cell::Unexplored {
+            if fp.region[s] != UNLABELLED || cells[s] != Cell::Unexplored {
                 continue;
             }
             let id = fp.rim.len() as u32;
             let (mut rim, mut rooms) = (false, Vec::new());
             fp.region[s] = id;
-            stack.push(s);
+            stack.push(s as u32);
             while let Some(i) = stack.pop() {
-                let (c, r) = ((i % crop.w) as i32, (i / crop.w) as i32);
-                for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-                    let (x, y) = (c + dc, r + dr);
-                    if x < 0 || y < 0 || x >= w || y >= h {
+                let i = i as usize;
+                let (c, r) = (i % w, i / w);
+                let around = [
+                    (c + 1 < w, i.wrapping_add(1)),
+                    (c > 0, i.wrapping_sub(1)),
+                    (r + 1 < h, i.wrapping_add(w)),
+                    (r > 0, i.wrapping_sub(w)),
+                ];
+                for (inside, j) in around {
+                    if !inside {
                         rim = true;
-                        continue;
-                    }
-                    let j = (y * w + x) as usize;
-                    if cell(j) == Cell::Unexplored {
+                    } else if cells[j] == Cell::Unexplored {
                         if fp.region[j] == UNLABELLED {
                             fp.region[j] = id;
-                            stack.push(j);
+                            stack.push(j as u32);
                         }
                     } else {
                         rooms.push(room[j]);
@@ -174,14 +183,14 @@ impl Topology {
         mode: RoomSegmentation,
         scratch: &mut GraphScratch,
     ) -> Self {
-        let (graph, clearance) = build(bev, scratch);
+        let (graph, crop) = build(bev, scratch);
         let segmentation = match mode {
             RoomSegmentation::Doors => by_doors(&graph, doors),
             RoomSegmentation::Constriction => by_constriction(&graph),
         };
         let room_centres = centres(&graph, &segmentation);
         let object_nodes = assign_objects(&graph, objects);
-        let footprints = Footprints::build(bev, &graph, &segmentation, clearance.crop);
+        let footprints = Footprints::build(&scratch.cells, &graph, &segmentation, crop);
         Self {
             graph,
             segmentation,
@@ -324,7 +333,12 @@ pub fn assign_objects(g: &VoronoiGraph, objects: &[ObjectPlace]) -> Vec<(u32, u3
         let dist = from.entry(vp).or_insert_with(|| distances(&adj, vp));
         let mut best: Option<(f64, u32)> = None;
         for (i, n) in g.nodes.iter().enumerate() {
-            let d = (n.position[0] - o.centre[0]).hypot(n.position[1] - o.centre[1]);
+            let (dx, dy) = (n.position[0] - o.centre[0], n.position[1] - o.centre[1]);
+            // Cheap rejection first; the exact test below decides.
+            if dx * dx + dy * dy > 1.001 * OBJECT_NODE_RADIUS_M * OBJECT_NODE_RADIUS_M {
+                continue;
+            }
+            let d = dx.hypot(dy);
             if d > OBJECT_NODE_RADIUS_M || !dist[i].is_finite() {
                 continue;
             }

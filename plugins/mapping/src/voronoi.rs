@@ -3,9 +3,11 @@
 //! 1. Obstacles are every cell that is not known free: occupied cells and the unexplored
 //!    space, so the graph stays on explored ground. The free space is cropped to the
 //!    explored bounding box plus a margin.
-//! 2. Exact squared distance transform (`edt`) to those obstacles; cells within
-//!    `INFLATE_PX` of one are dropped (MoMa-LLM's 1.1 px inflation), so no two skeleton
-//!    pixels on either side of a one-cell wall are 8-neighbours.
+//! 2. Free cells within `INFLATE_PX` of an obstacle are dropped (MoMa-LLM's 1.1 px
+//!    inflation of its distance transform), so no two skeleton pixels on either side of a
+//!    one-cell wall are 8-neighbours. Within 1.1 px lie only the 4-neighbours, so this is
+//!    a local test; the exact distance is computed only where it is read, at the nodes
+//!    (their clearance).
 //! 3. The rest is thinned to its skeleton (`thinning`, Guo–Hall): a discrete generalised
 //!    Voronoi diagram, every pixel equidistant-ish from two obstacle sides.
 //! 4. Skeleton pixels form a graph (4-neighbour links, diagonal links only where no
@@ -23,12 +25,13 @@ use std::collections::BTreeSet;
 use cmar_msgs::Cell;
 
 use crate::bev::Bev;
-use crate::edt::{squared_edt, EdtScratch};
 use crate::grid::{supercover, CellXY, GridGeometry};
 use crate::thinning::{thin, ThinScratch};
 
 /// Free cells within this distance (cells) of an obstacle are not skeleton candidates.
 pub const INFLATE_PX: f64 = 1.1;
+// The skeleton mask tests the 4-neighbours only, which is exact for this range.
+const _: () = assert!(INFLATE_PX >= 1.0 && INFLATE_PX < std::f64::consts::SQRT_2);
 /// MoMa-LLM's sparsification: an intermediate node every 0.6 m along a chain.
 pub const NODE_SPACING_M: f64 = 0.6;
 /// Dead-end chains shorter than this (from a junction of degree ≥ 3) are thinning noise.
@@ -124,20 +127,12 @@ impl Crop {
 /// Reusable buffers: a rebuild allocates little once warm.
 #[derive(Debug, Clone, Default)]
 pub struct GraphScratch {
+    /// The crop's cells, row-major (the room footprints read them too).
+    pub(crate) cells: Vec<Cell>,
     free: Vec<bool>,
-    d2: Vec<i64>,
-    edt: EdtScratch,
     skel: Vec<bool>,
     thin: ThinScratch,
     vid: Vec<u32>,
-}
-
-/// The free-space distance field of the crop, squared, in cells (kept with the graph so
-/// the Hydra baseline and the frontier labels can read it).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Clearance {
-    pub crop: Option<Crop>,
-    pub d2: Vec<i64>,
 }
 
 struct Chain {
@@ -155,24 +150,43 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Builds the sparse graph of `bev`'s explored free space.
-pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
+/// Builds the sparse graph of `bev`'s explored free space, and the crop it was built
+/// over (its cells are left in `s.cells`).
+pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Option<Crop>) {
     let Some(crop) = Crop::of(bev) else {
-        return (VoronoiGraph::default(), Clearance::default());
+        return (VoronoiGraph::default(), None);
     };
     let geom = *bev.geometry();
     let (w, h) = (crop.w, crop.h);
     let n = w * h;
+    s.cells.clear();
+    for r in 0..h {
+        let start = geom.index((crop.c0, crop.r0 + r as i32));
+        s.cells.extend_from_slice(&bev.cells()[start..start + w]);
+    }
     s.free.clear();
-    s.free.extend((0..n).map(|i| {
-        let xy = crop.grid_cell(i);
-        bev.cell(geom.index(xy)) == Cell::Free
-    }));
-    squared_edt(&s.free, w, h, &mut s.d2, &mut s.edt);
-    let inflate_sq = INFLATE_PX * INFLATE_PX;
+    s.free.extend(s.cells.iter().map(|&c| c == Cell::Free));
     s.skel.clear();
-    s.skel
-        .extend((0..n).map(|i| s.free[i] && s.d2[i] as f64 > inflate_sq));
+    s.skel.resize(n, false);
+    for r in 0..h {
+        let row = &s.free[r * w..(r + 1) * w];
+        let up = if r > 0 {
+            &s.free[(r - 1) * w..r * w]
+        } else {
+            row
+        };
+        let down = if r + 1 < h {
+            &s.free[(r + 1) * w..(r + 2) * w]
+        } else {
+            row
+        };
+        let out = &mut s.skel[r * w..(r + 1) * w];
+        for c in 0..w {
+            let left = c == 0 || row[c - 1];
+            let right = c + 1 == w || row[c + 1];
+            out[c] = row[c] && left && right && up[c] && down[c];
+        }
+    }
     thin(&mut s.skel, w, h, &mut s.thin);
 
     // Skeleton pixels as vertices, numbered in row-major order.
@@ -425,7 +439,8 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
                 graph.nodes.push(GraphVertex {
                     position: geom.centre_of(cells[i]),
                     cell: cells[i],
-                    clearance: (s.d2[crop_index[i]] as f64).sqrt() * res,
+                    clearance: clearance_sq(&s.free, w, h, crop_index[i])
+                        .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * res),
                 });
             }
         }
@@ -439,11 +454,43 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Clearance) {
         }
         graph.edges.sort_by_key(|a| (a.0, a.1));
     }
-    let clearance = Clearance {
-        crop: Some(crop),
-        d2: s.d2.clone(),
+    (graph, Some(crop))
+}
+
+/// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
+/// beyond the crop do not count, as in scipy's distance transform), `None` if there is
+/// none. Exact: square rings grow until none can hold a nearer cell.
+fn clearance_sq(free: &[bool], w: usize, h: usize, i: usize) -> Option<u32> {
+    if !free[i] {
+        return Some(0);
+    }
+    let (c, r) = ((i % w) as i64, (i / w) as i64);
+    let (w, h) = (w as i64, h as i64);
+    let reach = c.max(w - 1 - c).max(r).max(h - 1 - r);
+    let mut best: Option<i64> = None;
+    let visit = |x: i64, y: i64, best: &mut Option<i64>| {
+        if x >= 0 && y >= 0 && x < w && y < h && !free[(y * w + x) as usize] {
+            let d2 = (x - c).pow(2) + (y - r).pow(2);
+            if best.is_none_or(|b| d2 < b) {
+                *best = Some(d2);
+            }
+        }
     };
-    (graph, clearance)
+    for k in 1..=reach {
+        // Every cell on ring k is at least k away.
+        if best.is_some_and(|b| b <= k * k) {
+            break;
+        }
+        for x in c - k..=c + k {
+            visit(x, r - k, &mut best);
+            visit(x, r + k, &mut best);
+        }
+        for y in r - k + 1..r + k {
+            visit(c - k, y, &mut best);
+            visit(c + k, y, &mut best);
+        }
+    }
+    best.map(|b| b as u32)
 }
 
 /// Pushes the chain indices after `a` up to `b` (included), splitting at midpoints while
@@ -468,4 +515,30 @@ fn refine(
     let mid = (a + b) / 2;
     refine(bev, geom, pts, to_grid, a, mid, out);
     refine(bev, geom, pts, to_grid, mid, b, out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clearance_matches_brute_force_on_a_scattered_grid() {
+        let (w, h) = (23usize, 17usize);
+        // A deterministic scatter of non-free cells.
+        let free: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % 37 != 0).collect();
+        for i in 0..w * h {
+            let (c, r) = ((i % w) as i64, (i / w) as i64);
+            let brute = (0..w * h)
+                .filter(|&j| !free[j])
+                .map(|j| ((j % w) as i64 - c).pow(2) + ((j / w) as i64 - r).pow(2))
+                .min()
+                .map(|d| d as u32);
+            assert_eq!(clearance_sq(&free, w, h, i), brute, "cell ({c}, {r})");
+        }
+    }
+
+    #[test]
+    fn clearance_of_an_all_free_crop_is_none() {
+        assert_eq!(clearance_sq(&[true; 6], 3, 2, 4), None);
+    }
 }
