@@ -233,8 +233,12 @@ pub fn run(args: &EpisodeArgs, bridge_args: &BridgeArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&outcome)?);
     } else {
         println!(
-            "{} target {:?} from ({:.2}, {:.2}) with {} over the pybullet bridge",
-            episode.scene.name, episode.target, episode.start.x, episode.start.y, args.planner
+            "{} {} from ({:.2}, {:.2}) with {} over the pybullet bridge",
+            episode.scene.name,
+            crate::episode::asked(&episode),
+            episode.start.x,
+            episode.start.y,
+            args.planner
         );
         println!("{}", outcome.line());
     }

@@ -434,16 +434,14 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&outcome)?);
     } else {
-        let asked = match &episode.instruction {
-            Some(text) => format!(
-                "instruction {text:?} (accepts {})",
-                episode.accepted().join(", ")
-            ),
-            None => format!("target {:?}", episode.target),
-        };
         println!(
-            "{} {asked} from ({:.2}, {:.2}) with {} over {:?}",
-            episode.scene.name, episode.start.x, episode.start.y, args.planner, executor
+            "{} {} from ({:.2}, {:.2}) with {} over {:?}",
+            episode.scene.name,
+            asked(&episode),
+            episode.start.x,
+            episode.start.y,
+            args.planner,
+            executor
         );
         println!("{}", outcome.line());
     }
@@ -468,4 +466,15 @@ fn render(episode: &Episode, trace: &Trace, path: &PathBuf) -> Result<()> {
     img.save(path)
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+/// What the episode asks for, as the episode commands print it.
+pub fn asked(episode: &Episode) -> String {
+    match &episode.instruction {
+        Some(text) => format!(
+            "instruction {text:?} (accepts {})",
+            episode.accepted().join(", ")
+        ),
+        None => format!("target {:?}", episode.target),
+    }
 }

@@ -106,10 +106,12 @@ class NavGrid:
         ).tocsr()
 
 
-def goal_rects(scene: Scene, target: str):
+def goal_rects(scene: Scene, targets):
+    """Footprints to reach for the categories `targets` (an object on or in another is
+    reached at its parent)."""
     out = []
     for i, o in enumerate(scene.objects):
-        if o.category != target:
+        if o.category not in targets:
             continue
         anchor = i
         if o.relation is not None:
@@ -119,9 +121,10 @@ def goal_rects(scene: Scene, target: str):
     return out
 
 
-def shortest_path(scene: Scene, start, target: str, radius: float, reach: float):
-    """Metres from `start` to within reach of the nearest reachable target, or None."""
-    goals = goal_rects(scene, target)
+def shortest_path(scene: Scene, start, targets, radius: float, reach: float):
+    """Metres from `start` to within reach of the nearest reachable object of a category
+    in `targets`, or None."""
+    goals = goal_rects(scene, targets)
     if not goals:
         return None
     grid = NavGrid(scene, radius)

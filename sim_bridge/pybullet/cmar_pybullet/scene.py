@@ -187,12 +187,24 @@ class Episode:
             self.target = d["target"]
             self.seed = int(d["seed"])
             self.task = d["task"]
+            # An open-vocabulary instruction replaces the category the robot is told;
+            # `accept` is its ground truth, never sent to the robot.
+            self.instruction = d.get("instruction")
+            accept = d.get("accept", [])
         except (KeyError, TypeError, ValueError) as e:
             raise SceneError(f"episode: {e!r}") from e
         if not all(math.isfinite(v) for v in self.start):
             raise SceneError("start: must be finite")
+        if not isinstance(self.target, str):
+            raise SceneError(f"target: must be a category name, got {self.target!r}")
+        if self.instruction is not None and not isinstance(self.instruction, str):
+            raise SceneError(f"instruction: must be text, got {self.instruction!r}")
+        if not (isinstance(accept, list) and all(isinstance(a, str) for a in accept)):
+            raise SceneError(f"accept: must be a list of category names, got {accept!r}")
         if not any(o.category == self.target for o in self.scene.objects):
             raise SceneError(f'target: no object of category "{self.target}" in the scene')
+        # The categories whose sighting is success: the target, then the other accepted.
+        self.accepted = [self.target] + [a for a in dict.fromkeys(accept) if a != self.target]
 
     @staticmethod
     def from_json(text: str) -> "Episode":
@@ -205,7 +217,11 @@ class Episode:
         task = {"ios": "Ios", "nts": "Nts", "tr": "Tr"}.get(self.task)
         if task is None:
             raise SceneError(f"task: unknown kind {self.task!r}")
-        return {"task": (task, None), "target": ("Category", self.target), "step_limit": step_limit}
+        if self.instruction is not None:
+            target = ("Instruction", self.instruction)
+        else:
+            target = ("Category", self.target)
+        return {"task": (task, None), "target": target, "step_limit": step_limit}
 
 
 class InstanceIds:

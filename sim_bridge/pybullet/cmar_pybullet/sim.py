@@ -75,7 +75,7 @@ class Run:
 
     def __init__(self, episode: Episode, params: dict, gui: bool):
         fetch = params["fetch"]
-        self.target = episode.target
+        self.targets = episode.accepted
         self.task_request = episode.task_request(params["planner"]["step_limit"])
         scene = episode.scene
         self.physics = None
@@ -90,7 +90,7 @@ class Run:
         self.cmd = {"linear": 0.0, "angular": 0.0}
         self.articulate = []
         self.geometry_stale = False
-        self.shortest_path = navgrid.shortest_path(scene, episode.start, episode.target, fetch["radius"], fetch["reach"])
+        self.shortest_path = navgrid.shortest_path(scene, episode.start, self.targets, fetch["radius"], fetch["reach"])
         self.shown = {}
         self.finished = False
         self.frozen = None
@@ -193,7 +193,7 @@ class SimCore:
             "distance_travelled": w.distance,
             "object_interactions": w.interactions,
             "seen": w.seen_ids(),
-            "target_seen": w.category_seen(run.target),
+            "target_seen": any(w.category_seen(t) for t in run.targets),
             "shortest_path": run.shortest_path,
             "collisions": w.collisions,
             "opened": w.opened_ids(),

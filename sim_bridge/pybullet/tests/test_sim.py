@@ -9,7 +9,8 @@ import pybullet as p
 import pytest
 
 from cmar_pybullet.sim import SimCore, seen_instances
-from cmar_pybullet.scene import SceneError
+from cmar_pybullet import navgrid
+from cmar_pybullet.scene import Episode, SceneError
 
 from conftest import episode
 
@@ -234,3 +235,34 @@ def test_an_opened_container_door_swings_as_far_as_the_room_lets_it(params, hous
     c.on_tick()
     assert p.getJointState(body, 0, physicsClientId=ph.client)[0] == pytest.approx(-math.pi)
     c.close()
+
+
+def test_an_instruction_episode_announces_the_instruction_and_accepts_any_listed_category(params, house):
+    text = "I am hungry, find me some food"
+    d = {"scene": house, "start": {"x": 4.8, "y": 5.6, "yaw": 0.0}, "target": "cereal",
+         "accept": ["milk", "cereal"], "instruction": text, "seed": 0, "task": "ios"}
+    ep = Episode(d)
+    assert ep.accepted == ["cereal", "milk"]
+    c = SimCore(params)
+    try:
+        c.reset(ep)
+        out, _ = c.on_tick()
+        got = outputs_by_schema(out)
+        # The robot is told the sentence, never the accepted categories.
+        assert got["TaskRequest"][0]["target"] == ("Instruction", text)
+        # SPL's shortest path goes to the nearest accepted object.
+        fetch = params["fetch"]
+        each = [navgrid.shortest_path(ep.scene, ep.start, [t], fetch["radius"], fetch["reach"])
+                for t in ep.accepted]
+        assert c.ground_truth()["shortest_path"] == pytest.approx(min(v for v in each if v is not None))
+        w = c.run.world
+        w.seen = set()
+        assert not c.ground_truth()["target_seen"]
+        w.seen = {next(i for i, o in enumerate(w.scene.objects) if o.category == "milk")}
+        assert c.ground_truth()["target_seen"], "seeing an accepted non-target category is success"
+    finally:
+        c.close()
+    with pytest.raises(SceneError):
+        Episode(dict(d, accept="milk"))
+    with pytest.raises(SceneError):
+        Episode(dict(d, instruction=3))
