@@ -9,6 +9,7 @@ pub mod astar;
 pub mod bev;
 pub mod components;
 pub mod error;
+pub mod footprints;
 pub mod frontier;
 pub mod grid;
 pub mod inflation;

@@ -1,6 +1,6 @@
 //! The navigation topology derived from one map state: the Voronoi graph, its rooms,
-//! the graph node of every object, and the room footprints that decide whether a
-//! frontier leads out of its room. Built at once by [`Topology::build`]; the mapper keeps
+//! the graph node of every object, and the room footprints (`footprints`) that decide
+//! whether a frontier leads out of its room. Built at once by [`Topology::build`]; the mapper keeps
 //! it until the next rebuild and labels each frame's fresh frontiers with it.
 
 use std::collections::BTreeMap;
@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use cmar_msgs::{Cell, Frontier, FrontierKind, GraphEdge, GraphNode, MapRoom, MapTopology};
 
 use crate::bev::Bev;
+use crate::footprints::{Footprints, Regions};
 use crate::rooms::{by_constriction, by_doors, distances, RoomSegmentation, Segmentation};
 use crate::voronoi::{build, Crop, GraphScratch, VoronoiGraph};
 
@@ -22,144 +23,6 @@ pub struct ObjectPlace {
     pub instance: u32,
     pub centre: [f64; 2],
     pub viewpoint: [f64; 2],
-}
-
-/// Unexplored regions of the crop (4-connected) and what bounds them: a region that
-/// reaches the crop's rim, or touches cells of more than one room, lies outside any one
-/// room's hole-filled footprint.
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Footprints {
-    crop: Option<Crop>,
-    /// Region id of each unexplored crop cell, `u32::MAX` for explored cells.
-    region: Vec<u32>,
-    /// Per region: reaches the rim, and the rooms of the explored cells around it
-    /// (`u32::MAX` for cells in no room), sorted.
-    rim: Vec<bool>,
-    rooms: Vec<Vec<u32>>,
-}
-
-const UNLABELLED: u32 = u32::MAX;
-
-impl Footprints {
-    /// From the crop's cells (row-major, as the graph rebuild left them).
-    fn build(cells: &[Cell], graph: &VoronoiGraph, seg: &Segmentation, crop: Option<Crop>) -> Self {
-        let Some(crop) = crop else {
-            return Self::default();
-        };
-        let (w, h) = (crop.w, crop.h);
-        let n = w * h;
-        debug_assert_eq!(cells.len(), n);
-        // Explored cells take the room of the nearest node (breadth-first, 8-connected;
-        // a Vec read from `head` is the FIFO).
-        let mut room = vec![UNLABELLED; n];
-        let mut seen = vec![false; n];
-        let mut queue: Vec<u32> = Vec::with_capacity(n / 2);
-        for (k, node) in graph.nodes.iter().enumerate() {
-            let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
-            let i = r as usize * w + c as usize;
-            if let Some(rm) = seg.room_of[k] {
-                if !seen[i] {
-                    seen[i] = true;
-                    room[i] = rm;
-                    queue.push(i as u32);
-                }
-            }
-        }
-        let mut head = 0;
-        while head < queue.len() {
-            let i = queue[head] as usize;
-            head += 1;
-            let (c, r) = (i % w, i / w);
-            let (west, east) = (c > 0, c + 1 < w);
-            let (down, up) = (r > 0, r + 1 < h);
-            // (dc, dr) = (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1);
-            // indices wrap where they are outside and never read.
-            let around = [
-                (east, i.wrapping_add(1)),
-                (west, i.wrapping_sub(1)),
-                (up, i.wrapping_add(w)),
-                (down, i.wrapping_sub(w)),
-                (east && up, i.wrapping_add(w + 1)),
-                (west && up, i.wrapping_add(w).wrapping_sub(1)),
-                (east && down, i.wrapping_sub(w).wrapping_add(1)),
-                (west && down, i.wrapping_sub(w + 1)),
-            ];
-            for (inside, j) in around {
-                if !inside || seen[j] || cells[j] == Cell::Unexplored {
-                    continue;
-                }
-                seen[j] = true;
-                room[j] = room[i];
-                // Occupied cells are labelled but do not pass the label on: a wall
-                // belongs to the room that reached it first, not to both sides.
-                if cells[j] == Cell::Free {
-                    queue.push(j as u32);
-                }
-            }
-        }
-        // Unexplored regions.
-        let mut fp = Self {
-            crop: Some(crop),
-            region: vec![UNLABELLED; n],
-            rim: Vec::new(),
-            rooms: Vec::new(),
-        };
-        let mut stack = queue;
-        stack.clear();
-        for s in 0..n {
-            if fp.region[s] != UNLABELLED || cells[s] != Cell::Unexplored {
-                continue;
-            }
-            let id = fp.rim.len() as u32;
-            let (mut rim, mut rooms) = (false, Vec::new());
-            fp.region[s] = id;
-            stack.push(s as u32);
-            while let Some(i) = stack.pop() {
-                let i = i as usize;
-                let (c, r) = (i % w, i / w);
-                let around = [
-                    (c + 1 < w, i.wrapping_add(1)),
-                    (c > 0, i.wrapping_sub(1)),
-                    (r + 1 < h, i.wrapping_add(w)),
-                    (r > 0, i.wrapping_sub(w)),
-                ];
-                for (inside, j) in around {
-                    if !inside {
-                        rim = true;
-                    } else if cells[j] == Cell::Unexplored {
-                        if fp.region[j] == UNLABELLED {
-                            fp.region[j] = id;
-                            stack.push(j as u32);
-                        }
-                    } else {
-                        rooms.push(room[j]);
-                    }
-                }
-            }
-            rooms.sort_unstable();
-            rooms.dedup();
-            fp.rim.push(rim);
-            fp.rooms.push(rooms);
-        }
-        fp
-    }
-
-    /// Whether unexplored grid cell `index` lies outside the footprint of `room`.
-    fn leads_out(&self, bev: &Bev, index: usize, room: Option<u32>) -> bool {
-        let Some(crop) = self.crop else { return true };
-        let (c, r) = bev.geometry().cell_at(index);
-        let (x, y) = (c - crop.c0, r - crop.r0);
-        if x < 0 || y < 0 || x >= crop.w as i32 || y >= crop.h as i32 {
-            return true;
-        }
-        let id = self.region[y as usize * crop.w + x as usize];
-        if id == UNLABELLED {
-            // Explored now, unexplored before: not this frontier's concern.
-            return false;
-        }
-        let k = id as usize;
-        self.rim[k] || self.rooms[k].iter().any(|&rm| Some(rm) != room)
-    }
 }
 
 /// Everything mapping derives from the graph at one rebuild.
@@ -183,14 +46,18 @@ impl Topology {
         mode: RoomSegmentation,
         scratch: &mut GraphScratch,
     ) -> Self {
-        let (graph, crop) = build(bev, scratch);
+        // The unexplored regions need only the map: flooded while the graph is built.
+        let ((graph, _), regions) = rayon::join(
+            || build(bev, scratch),
+            || Regions::flood(bev, Crop::of(bev)),
+        );
         let segmentation = match mode {
             RoomSegmentation::Doors => by_doors(&graph, doors),
             RoomSegmentation::Constriction => by_constriction(&graph),
         };
         let room_centres = centres(&graph, &segmentation);
         let object_nodes = assign_objects(&graph, objects);
-        let footprints = Footprints::build(&scratch.cells, &graph, &segmentation, crop);
+        let footprints = Footprints::build(regions, &graph, &segmentation);
         Self {
             graph,
             segmentation,

@@ -127,8 +127,6 @@ impl Crop {
 /// Reusable buffers: a rebuild allocates little once warm.
 #[derive(Debug, Clone, Default)]
 pub struct GraphScratch {
-    /// The crop's cells, row-major (the room footprints read them too).
-    pub(crate) cells: Vec<Cell>,
     free: Vec<bool>,
     skel: Vec<bool>,
     thin: ThinScratch,
@@ -151,7 +149,7 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
 }
 
 /// Builds the sparse graph of `bev`'s explored free space, and the crop it was built
-/// over (its cells are left in `s.cells`).
+/// over.
 pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Option<Crop>) {
     let Some(crop) = Crop::of(bev) else {
         return (VoronoiGraph::default(), None);
@@ -159,13 +157,12 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Option<Crop>) {
     let geom = *bev.geometry();
     let (w, h) = (crop.w, crop.h);
     let n = w * h;
-    s.cells.clear();
+    s.free.clear();
     for r in 0..h {
         let start = geom.index((crop.c0, crop.r0 + r as i32));
-        s.cells.extend_from_slice(&bev.cells()[start..start + w]);
+        let row = &bev.cells()[start..start + w];
+        s.free.extend(row.iter().map(|&c| c == Cell::Free));
     }
-    s.free.clear();
-    s.free.extend(s.cells.iter().map(|&c| c == Cell::Free));
     s.skel.clear();
     s.skel.resize(n, false);
     for r in 0..h {
