@@ -12,7 +12,7 @@ use std::collections::BinaryHeap;
 use cmar_msgs::Cell;
 
 use crate::bev::Bev;
-use crate::grid::{bresenham, supercover};
+use crate::grid::{bresenham, supercover, Marks};
 
 /// How a cell may be crossed, cheapest first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -63,28 +63,20 @@ fn cost_of(t: Traversal) -> Option<u64> {
 }
 
 /// Reusable buffers of the search: cost so far and parent of every cell, valid where
-/// `stamp` is the current search's `epoch`.
+/// the cell is marked in this search.
 #[derive(Debug, Clone, Default)]
 pub struct AstarScratch {
     cost: Vec<u64>,
     parent: Vec<u32>,
-    stamp: Vec<u32>,
-    epoch: u32,
+    reached: Marks,
     heap: BinaryHeap<Open>,
 }
 
 impl AstarScratch {
     fn reset(&mut self, n: usize) {
-        if self.stamp.len() != n {
+        if self.reached.reset(n) {
             self.cost = vec![0; n];
             self.parent = vec![0; n];
-            self.stamp = vec![0; n];
-            self.epoch = 0;
-        }
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.epoch = 1;
         }
         self.heap.clear();
     }
@@ -154,8 +146,7 @@ pub fn search_with(
 ) -> Option<Vec<usize>> {
     let geom = *bev.geometry();
     s.reset(geom.len());
-    let epoch = s.epoch;
-    s.stamp[start] = epoch;
+    s.reached.mark(start);
     s.cost[start] = 0;
     s.parent[start] = u32::MAX;
     s.heap.push(Open {
@@ -188,10 +179,10 @@ pub fn search_with(
                 continue;
             };
             let new_cost = cost + unit * step;
-            if s.stamp[j] == epoch && s.cost[j] <= new_cost {
+            if s.reached.is_marked(j) && s.cost[j] <= new_cost {
                 continue;
             }
-            s.stamp[j] = epoch;
+            s.reached.mark(j);
             s.cost[j] = new_cost;
             s.parent[j] = cell;
             s.heap.push(Open {

@@ -41,14 +41,11 @@ impl Regions {
         let Some(crop) = crop else {
             return Self::default();
         };
-        let geom = bev.geometry();
         let (w, h) = (crop.w, crop.h);
         let pw = w + 2;
         let mut code = vec![OUTSIDE; pw * (h + 2)];
         for r in 0..h {
-            let start = geom.index((crop.c0, crop.r0 + r as i32));
-            let row = &bev.cells()[start..start + w];
-            for (dst, &c) in code[(r + 1) * pw + 1..].iter_mut().zip(row) {
+            for (dst, &c) in code[(r + 1) * pw + 1..].iter_mut().zip(crop.row(bev, r)) {
                 *dst = c as u8;
             }
         }

@@ -6,7 +6,7 @@
 use cmar_msgs::{Cell, Frontier, FrontierKind};
 
 use crate::bev::Bev;
-use crate::grid::CellXY;
+use crate::grid::{CellXY, Marks};
 
 /// Clusters below this many cells (0.3 m at 5 cm) are dropped: a sliver that thin is a
 /// rounding artefact at an obstacle's edge, not an opening worth a decision.
@@ -33,9 +33,8 @@ const N8: [(i32, i32); 8] = [
 /// Reusable buffers: a frontier pass allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
 pub struct FrontierScratch {
-    /// `epoch` marks a cell visited by this pass's flood fill.
-    visited: Vec<u32>,
-    epoch: u32,
+    /// Cells visited by this pass's flood fill.
+    visited: Marks,
     /// 1 = frontier cell, 2 = already clustered; reset through `cells` after each pass.
     state: Vec<u8>,
     queue: Vec<u32>,
@@ -45,16 +44,8 @@ pub struct FrontierScratch {
 
 impl FrontierScratch {
     fn reset(&mut self, n: usize) {
-        if self.visited.len() != n {
-            self.visited = vec![0; n];
+        if self.visited.reset(n) {
             self.state = vec![0; n];
-            self.epoch = 0;
-        }
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            // Wrapped after 4 billion passes: clear once rather than misread old marks.
-            self.visited.iter_mut().for_each(|v| *v = 0);
-            self.epoch = 1;
         }
         self.queue.clear();
         self.cells.clear();
@@ -167,7 +158,6 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
     let Some(start) = seed(bev, robot) else {
         return Vec::new();
     };
-    let epoch = s.epoch;
     let at = |xy: CellXY| geom.index_checked(xy);
 
     // Flood the free component a row span at a time (a stack of span seeds; cells are
@@ -178,19 +168,19 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
     s.queue.push(start as u32);
     while let Some(seed) = s.queue.pop() {
         let seed = seed as usize;
-        if s.visited[seed] == epoch {
+        if s.visited.is_marked(seed) {
             continue;
         }
         let row = seed - seed % gw;
         let (mut a, mut b) = (seed, seed);
-        while a > row && free(a - 1) && s.visited[a - 1] != epoch {
+        while a > row && free(a - 1) && !s.visited.is_marked(a - 1) {
             a -= 1;
         }
-        while b + 1 < row + gw && free(b + 1) && s.visited[b + 1] != epoch {
+        while b + 1 < row + gw && free(b + 1) && !s.visited.is_marked(b + 1) {
             b += 1;
         }
         for i in a..=b {
-            s.visited[i] = epoch;
+            s.visited.mark(i);
             if is_frontier(cells, gw, gh, i) {
                 s.state[i] = 1;
                 s.cells.push(i as u32);
@@ -207,7 +197,7 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
             let mut in_run = false;
             for x in lo..=hi {
                 let j = base + x;
-                let open = free(j) && s.visited[j] != epoch;
+                let open = free(j) && !s.visited.is_marked(j);
                 if open && !in_run {
                     s.queue.push(j as u32);
                 }

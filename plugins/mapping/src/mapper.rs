@@ -225,10 +225,13 @@ impl Mapper {
             &mut self.graph_scratch,
             &mut self.scratch,
         );
-        let (topo, found) = rayon::join(
-            || Topology::build(bev, &places, &doors, mode, graph_scratch),
-            || with_frontiers.then(|| clusters(bev, from, scratch)),
-        );
+        let mut build = || Topology::build(bev, &places, &doors, mode, graph_scratch);
+        let (topo, found) = if with_frontiers {
+            let (topo, found) = rayon::join(build, || clusters(bev, from, scratch));
+            (topo, Some(found))
+        } else {
+            (build(), None)
+        };
         self.topo = Some(topo);
         self.topo_revision = Some((bev.revision(), self.objects_revision));
         self.frames_since_topo = 0;

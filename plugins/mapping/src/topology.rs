@@ -47,7 +47,7 @@ impl Topology {
         scratch: &mut GraphScratch,
     ) -> Self {
         // The unexplored regions need only the map: flooded while the graph is built.
-        let ((graph, _), regions) = rayon::join(
+        let (graph, regions) = rayon::join(
             || build(bev, scratch),
             || Regions::flood(bev, Crop::of(bev)),
         );

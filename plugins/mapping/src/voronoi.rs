@@ -118,6 +118,12 @@ impl Crop {
         })
     }
 
+    /// Row `r` of the crop's cells in `bev`.
+    pub fn row<'a>(&self, bev: &'a Bev, r: usize) -> &'a [Cell] {
+        let start = bev.geometry().index((self.c0, self.r0 + r as i32));
+        &bev.cells()[start..start + self.w]
+    }
+
     #[inline]
     pub fn grid_cell(&self, i: usize) -> CellXY {
         (self.c0 + (i % self.w) as i32, self.r0 + (i / self.w) as i32)
@@ -148,20 +154,18 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Builds the sparse graph of `bev`'s explored free space, and the crop it was built
-/// over.
-pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Option<Crop>) {
+/// Builds the sparse graph of `bev`'s explored free space.
+pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     let Some(crop) = Crop::of(bev) else {
-        return (VoronoiGraph::default(), None);
+        return VoronoiGraph::default();
     };
     let geom = *bev.geometry();
     let (w, h) = (crop.w, crop.h);
     let n = w * h;
     s.free.clear();
     for r in 0..h {
-        let start = geom.index((crop.c0, crop.r0 + r as i32));
-        let row = &bev.cells()[start..start + w];
-        s.free.extend(row.iter().map(|&c| c == Cell::Free));
+        s.free
+            .extend(crop.row(bev, r).iter().map(|&c| c == Cell::Free));
     }
     s.skel.clear();
     s.skel.resize(n, false);
@@ -451,7 +455,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> (VoronoiGraph, Option<Crop>) {
         }
         graph.edges.sort_by_key(|a| (a.0, a.1));
     }
-    (graph, Some(crop))
+    graph
 }
 
 /// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells

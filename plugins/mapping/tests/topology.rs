@@ -59,7 +59,7 @@ fn observed(instance: u32, category: &str, min: [f64; 3], max: [f64; 3]) -> Obse
 fn two_rooms_with_one_door_are_two_rooms() {
     let mut bev = Bev::new(cfg().bev, [4.0, 2.0]);
     two_rooms(&mut bev);
-    let (g, _) = build(&bev, &mut GraphScratch::default());
+    let g = build(&bev, &mut GraphScratch::default());
     assert!(
         g.nodes.len() >= 6,
         "a graph spanning both rooms: {}",
