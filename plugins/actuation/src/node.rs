@@ -378,9 +378,10 @@ impl ActuationNode {
                 // Nothing to face: the path's end is as close as mapping can take us.
                 return DriveStep::Ended(GoalState::Succeeded);
             };
-            if box_distance(&b, pose.xy()) > self.reach {
+            let d = box_distance(&b, pose.xy());
+            if d > self.reach {
                 return DriveStep::Ended(GoalState::Failed(format!(
-                    "could not get within reach of object {instance}"
+                    "could not get within reach of object {instance} ({d:.2} m from it)"
                 )));
             }
             let c = b.centre();

@@ -180,6 +180,19 @@ impl Bev {
         }
     }
 
+    /// Marks one cell as wall (occupied, and in the wall layer), as a floor plan would.
+    /// Returns whether it changed.
+    pub fn set_wall(&mut self, xy: CellXY) -> bool {
+        let changed = self.set(xy, Cell::Occupied);
+        match self.geom.index_checked(xy) {
+            Some(i) => {
+                let was = std::mem::replace(&mut self.walls[i], true);
+                changed || !was
+            }
+            None => false,
+        }
+    }
+
     fn write(&mut self, i: usize, new: Cell) -> bool {
         let old = self.cells[i];
         if old == new {

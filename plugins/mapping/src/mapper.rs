@@ -336,10 +336,7 @@ impl Mapper {
         };
         Ok(match &self.bev {
             Some(bev) => self.planner.plan(bev, req.from, &goal),
-            None => PathReply {
-                length: None,
-                waypoints: Vec::new(),
-            },
+            None => PathReply::none(),
         })
     }
 }

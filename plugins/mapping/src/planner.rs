@@ -10,7 +10,7 @@ use crate::astar::{
 };
 use crate::bev::Bev;
 use crate::components::Components;
-use crate::grid::CellXY;
+use crate::grid::{supercover, CellXY};
 
 /// How far a start or goal inside the inflation is moved to the nearest traversable
 /// cell: a little more than the inflation radius, so a robot pressed against a wall
@@ -22,12 +22,33 @@ pub const OBJECT_SEARCH_M: f64 = 3.0;
 /// good: a box rasterised to 5 cm cells makes a few centimetres meaningless, and among
 /// them the cheapest to reach is taken rather than one round the far side.
 pub const APPROACH_SLACK_M: f64 = 0.15;
+/// A base stops within its arrival tolerance of a path's end, short of it along the
+/// path: approach cells this far inside `reach` are taken when the nearest allows, so
+/// that stopping point is still within reach.
+pub const ARRIVAL_MARGIN_M: f64 = 0.1;
 
 /// Distance from a point to an axis-aligned rectangle (0 inside).
 fn rect_distance(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> f64 {
     let dx = (min[0] - p[0]).max(p[0] - max[0]).max(0.0);
     let dy = (min[1] - p[1]).max(p[1] - max[1]).max(0.0);
     dx.hypot(dy)
+}
+
+/// The point of an axis-aligned rectangle nearest to `p`.
+fn rect_nearest(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> [f64; 2] {
+    [p[0].clamp(min[0], max[0]), p[1].clamp(min[1], max[1])]
+}
+
+/// Whether an arm at cell `i` reaches the footprint without going through a wall: no
+/// wall cell on the segment to the footprint's nearest point (its own cell excepted, a
+/// box pushed against a wall may share it).
+fn reaches_past_walls(bev: &Bev, i: usize, min: [f64; 2], max: [f64; 2]) -> bool {
+    let geom = bev.geometry();
+    let here = geom.cell_at(i);
+    let there = geom.cell_of(rect_nearest(geom.centre_of(here), min, max));
+    supercover(here, there, |xy| {
+        xy == there || geom.index_checked(xy).is_none_or(|j| !bev.is_wall(j))
+    })
 }
 
 /// Where a path should end.
@@ -78,7 +99,8 @@ impl Planner {
     }
 
     /// The best approach tier of a footprint among cells of component `want`: within
-    /// reach first, then free before unexplored; and the nearest distance in that tier.
+    /// reach (and not through a wall) first, then free before unexplored; and the
+    /// nearest distance in that tier.
     fn nearest_tier(
         &self,
         bev: &Bev,
@@ -104,7 +126,8 @@ impl Planner {
                     continue;
                 }
                 let d = rect_distance(geom.centre_of((c, r)), min, max);
-                let key = (d > reach, traversal(bev, i), d);
+                let beyond = d > reach || !reaches_past_walls(bev, i, min, max);
+                let key = (beyond, traversal(bev, i), d);
                 let better = best.is_none_or(|b| {
                     (key.0, key.1)
                         .cmp(&(b.0, b.1))
@@ -121,10 +144,7 @@ impl Planner {
 
     /// Plans from `from` to `goal` on the current map. No path is `length: None`.
     pub fn plan(&mut self, bev: &Bev, from: [f64; 2], goal: &Goal) -> PathReply {
-        let none = PathReply {
-            length: None,
-            waypoints: Vec::new(),
-        };
+        let none = PathReply::none();
         self.components.update(bev);
         let Some((start, start_moved)) = self.snap(bev, from, None) else {
             return none;
@@ -159,14 +179,11 @@ impl Planner {
     ) -> PathReply {
         let want = self.components.of(bev, start);
         let Some((beyond, class, nearest)) = self.nearest_tier(bev, min, max, reach, want) else {
-            return PathReply {
-                length: None,
-                waypoints: Vec::new(),
-            };
+            return PathReply::none();
         };
         let mut within = nearest + APPROACH_SLACK_M;
         if !beyond {
-            within = within.min(reach);
+            within = within.min((reach - ARRIVAL_MARGIN_M).max(nearest));
         }
         let geom = *bev.geometry();
         let dist = |i: usize| rect_distance(geom.centre_of(geom.cell_at(i)), min, max);
@@ -175,15 +192,20 @@ impl Planner {
             bev,
             start,
             |i| metres_to_cost(dist(i) - within, geom.resolution),
-            |i| traversal(bev, i) == class && dist(i) <= within && components.of(bev, i) == want,
+            |i| {
+                traversal(bev, i) == class
+                    && dist(i) <= within
+                    && components.of(bev, i) == want
+                    && (beyond || reaches_past_walls(bev, i, min, max))
+            },
             &mut self.astar,
         );
         match cells {
-            Some(cells) => Self::reply(bev, from, start_moved, &cells, None),
-            None => PathReply {
-                length: None,
-                waypoints: Vec::new(),
+            Some(cells) => PathReply {
+                reaches: !beyond,
+                ..Self::reply(bev, from, start_moved, &cells, None)
             },
+            None => PathReply::none(),
         }
     }
 
@@ -197,10 +219,7 @@ impl Planner {
         end: Option<[f64; 2]>,
     ) -> PathReply {
         let (Some(&start), Some(&target)) = (cells.first(), cells.last()) else {
-            return PathReply {
-                length: None,
-                waypoints: Vec::new(),
-            };
+            return PathReply::none();
         };
         let kept = prune(bev, cells);
         let geom = bev.geometry();
@@ -225,6 +244,7 @@ impl Planner {
         PathReply {
             length: Some(length),
             waypoints,
+            reaches: true,
         }
     }
 }

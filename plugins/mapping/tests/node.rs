@@ -118,11 +118,5 @@ fn a_malformed_frame_is_an_input_error_not_a_panic() {
             })),
         )
         .unwrap();
-    assert_eq!(
-        reply,
-        Msg::PathReply(cmar_msgs::PathReply {
-            length: None,
-            waypoints: vec![]
-        })
-    );
+    assert_eq!(reply, Msg::PathReply(cmar_msgs::PathReply::none()));
 }

@@ -130,12 +130,29 @@ fn observed(instance: u32, bbox: Aabb3) -> ObjectObservations {
     }
 }
 
-#[test]
-fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
+/// A mapper whose map is free floor 20 m across, the robot at the origin.
+fn mapper_on_free_floor() -> Mapper {
     let mut mapper = Mapper::new(cfg());
     mapper.set_robot(Pose2::new(0.0, 0.0, 0.0));
     let bev = mapper.bev_or_create([0.0, 0.0]);
     paint(bev, [-10.0, -10.0], [10.0, 10.0], Cell::Free);
+    mapper
+}
+
+/// The path from the origin to object `instance`.
+fn path_to(mapper: &mut Mapper, instance: u32) -> cmar_msgs::PathReply {
+    mapper
+        .path(&PathRequest {
+            from: [0.0, 0.0],
+            goal: PathGoal::Object(instance),
+        })
+        .unwrap()
+}
+
+#[test]
+fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
+    let mut mapper = mapper_on_free_floor();
+    let bev = mapper.bev_or_create([0.0, 0.0]);
     // A cabinet against a wall that runs along x = 3.6 .. 3.65.
     paint(bev, [3.6, -4.0], [3.65, 4.0], Cell::Occupied);
     paint(bev, [3.0, -0.4], [3.6, 0.4], Cell::Occupied);
@@ -144,12 +161,7 @@ fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
         max: [3.6, 0.4, 0.9],
     };
     mapper.observe_objects(&observed(30, bbox));
-    let reply = mapper
-        .path(&PathRequest {
-            from: [0.0, 0.0],
-            goal: PathGoal::Object(30),
-        })
-        .unwrap();
+    let reply = path_to(&mut mapper, 30);
     let len = reply.length.expect("a path to the cabinet");
     let end = *reply.waypoints.last().unwrap();
     let reach = Params::default().fetch.reach;
@@ -161,6 +173,7 @@ fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
     assert!(d < 0.35 + 0.15 + 0.05, "{end:?} is {d} m from the box");
     assert!(end[0] < 3.0, "{end:?}");
     assert!((len - 2.6).abs() < 0.3, "{len}");
+    assert!(reply.reaches, "{reply:?}");
 
     let unknown = mapper.path(&PathRequest {
         from: [0.0, 0.0],
@@ -172,6 +185,60 @@ fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
         goal: PathGoal::Point([1.0, 0.0]),
     });
     assert!(matches!(bad, Err(MapError::BadRequest(_))));
+}
+
+#[test]
+fn an_object_behind_a_closed_door_gets_a_path_that_does_not_reach_it() {
+    let mut mapper = mapper_on_free_floor();
+    let bev = mapper.bev_or_create([0.0, 0.0]);
+    // A closed room x 2 .. 6, y -2 .. 2 (its door shut: the walls are unbroken).
+    paint(bev, [2.0, -2.0], [6.0, -1.95], Cell::Occupied);
+    paint(bev, [2.0, 1.95], [6.0, 2.0], Cell::Occupied);
+    paint(bev, [2.0, -2.0], [2.05, 2.0], Cell::Occupied);
+    paint(bev, [5.95, -2.0], [6.0, 2.0], Cell::Occupied);
+    // A cabinet in its middle, more than reach from any cell outside.
+    let bbox = Aabb3 {
+        min: [3.8, -0.3, 0.0],
+        max: [4.2, 0.3, 0.9],
+    };
+    mapper.observe_objects(&observed(31, bbox));
+    let reply = path_to(&mut mapper, 31);
+    // Actuation can still drive as close as the map allows: to the wall.
+    let end = *reply.waypoints.last().expect("a path towards the room");
+    assert!(end[0] < 2.0, "{end:?}");
+    assert!(reply.length.is_some());
+    assert!(!reply.reaches, "{reply:?}");
+}
+
+#[test]
+fn an_object_is_not_reached_through_a_wall() {
+    let mut mapper = mapper_on_free_floor();
+    let bev = mapper.bev_or_create([0.0, 0.0]);
+    // A wall along x = 3.5 .. 3.55 with an opening at y 3 .. 4, and a desk right
+    // behind it: within arm's reach across the wall, but the way is round by the gap.
+    let g = *bev.geometry();
+    for r in 0..g.height as i32 {
+        for c in 0..g.width as i32 {
+            let p = g.centre_of((c, r));
+            let in_wall = (3.5..=3.55).contains(&p[0]) && !(3.0..=4.0).contains(&p[1]);
+            if in_wall {
+                bev.set_wall((c, r));
+            }
+        }
+    }
+    paint(bev, [3.6, -0.5], [4.3, 0.5], Cell::Occupied);
+    let bbox = Aabb3 {
+        min: [3.6, -0.5, 0.0],
+        max: [4.3, 0.5, 0.75],
+    };
+    mapper.observe_objects(&observed(32, bbox));
+    let reply = path_to(&mut mapper, 32);
+    assert!(reply.reaches, "{reply:?}");
+    let end = *reply.waypoints.last().unwrap();
+    assert!(end[0] > 3.55, "reached through the wall from {end:?}");
+    // Round by the opening: up to y = 3 and back down, not the 3 m straight across.
+    let len = reply.length.unwrap();
+    assert!(len > 7.0, "{len}");
 }
 
 #[test]

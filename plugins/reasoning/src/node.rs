@@ -601,7 +601,8 @@ impl PathOracle for QueryOracle<'_, '_> {
             goal: goal.clone(),
         });
         let length = match self.ctx.query(&self.key, Some(request)) {
-            Ok(Msg::PathReply(reply)) => reply.length,
+            // A path that ends short of an object does not make it reachable.
+            Ok(Msg::PathReply(reply)) => reply.length.filter(|_| reply.reaches),
             Ok(other) => {
                 return Err(OracleError(format!(
                     "`{}` answered with {}",

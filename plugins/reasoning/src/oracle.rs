@@ -11,7 +11,8 @@ pub struct OracleError(pub String);
 
 /// A* path lengths on the current explored map.
 pub trait PathOracle {
-    /// Length of the shortest path from `from` to `goal`; `Ok(None)` when no path exists.
+    /// Length of the shortest path from `from` to `goal`; `Ok(None)` when no path exists,
+    /// or when the best path ends beyond reach of the goal object.
     fn length(&mut self, from: [f64; 2], goal: &PathGoal) -> Result<Option<f64>, OracleError>;
 }
 

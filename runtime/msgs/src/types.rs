@@ -253,6 +253,22 @@ pub struct PathReply {
     /// `None` when no path exists on the current map.
     pub length: Option<f64>,
     pub waypoints: Vec<[f64; 2]>,
+    /// Whether the path ends where the goal is served: within reach of an object's
+    /// footprint (always true for a point). A path that only gets near an object (it
+    /// lies behind a closed door, say) still drives as close as the map allows, but
+    /// planners should not count the object as reachable.
+    pub reaches: bool,
+}
+
+impl PathReply {
+    /// No path on the current map.
+    pub fn none() -> Self {
+        Self {
+            length: None,
+            waypoints: Vec::new(),
+            reaches: false,
+        }
+    }
 }
 
 /// A command for actuation.

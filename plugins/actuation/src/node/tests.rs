@@ -49,6 +49,7 @@ fn straight(object_goal: [f64; 2]) -> Server {
         PathReply {
             length: Some((to[0] - r.from[0]).hypot(to[1] - r.from[1])),
             waypoints,
+            reaches: true,
         }
     })
 }
@@ -237,10 +238,7 @@ fn navigate_reaches_the_point_within_limits_and_reports_driven() {
 
 #[test]
 fn navigate_fails_when_there_is_no_path() {
-    let mut h = Harness::new(Box::new(|_| PathReply {
-        length: None,
-        waypoints: vec![],
-    }));
+    let mut h = Harness::new(Box::new(|_| PathReply::none()));
     let goal = h.goal(
         4,
         GoalKind::Navigate {

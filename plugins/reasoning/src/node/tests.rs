@@ -33,6 +33,9 @@ fn object(instance: u32, category: &str, seen: bool) -> ObservedObject {
     }
 }
 
+/// The world's paths to this object end short of it, as behind a closed door.
+const BEHIND_A_CLOSED_DOOR: u32 = 13;
+
 /// Publishes the task at tick 0, odometry and a topology every tick, scheduled object
 /// observations, and serves straight-line paths.
 struct World {
@@ -114,6 +117,7 @@ impl Node for World {
         Ok(Msg::PathReply(PathReply {
             length,
             waypoints: vec![],
+            reaches: *goal != PathGoal::Object(BEHIND_A_CLOSED_DOOR),
         }))
     }
 }
@@ -350,6 +354,40 @@ fn a_planner_that_finds_nothing_ends_at_the_step_limit() {
     assert!(r.statuses[first_terminal..]
         .iter()
         .all(|(_, s)| s.state == last.state));
+}
+
+/// Gives up at once, saying what the oracle answered for objects 12 and 13.
+struct Prober;
+
+impl Planner for Prober {
+    fn name(&self) -> &str {
+        "prober"
+    }
+    fn decide(
+        &mut self,
+        belief: &Belief,
+        oracle: &mut dyn PathOracle,
+    ) -> Result<Decision, PlanError> {
+        let from = belief.robot.xy();
+        let near = oracle.length(from, &PathGoal::Object(12))?;
+        let behind = oracle.length(from, &PathGoal::Object(BEHIND_A_CLOSED_DOOR))?;
+        Ok(Decision::new(
+            Action::GiveUp(format!("{near:?} {behind:?}")),
+            "probe",
+        ))
+    }
+}
+
+#[test]
+fn an_object_whose_path_ends_short_of_it_is_unreachable_to_planners() {
+    let world = World {
+        keys: keys(),
+        target: TargetSpec::Category("apple".into()),
+        observations: vec![],
+    };
+    let r = run(world, Box::new(Prober), GoalState::Succeeded, 10);
+    let (_, last) = r.statuses.last().unwrap();
+    assert_eq!(last.state, TaskState::Failed("Some(3.0) None".into()));
 }
 
 #[test]
