@@ -113,8 +113,13 @@ fn a_turned_camera_puts_the_box_where_it_looks() {
 
 #[test]
 fn seen_needs_fifty_pixels_within_range_in_one_frame() {
-    let mut p = Perception::new(rule());
-    let max = rule().max_depth as f32;
+    // The rule at the real camera's resolution (the config scales it to the render's).
+    let rule = SeenRule {
+        min_pixels: 50,
+        ..rule()
+    };
+    let mut p = Perception::new(rule);
+    let max = rule.max_depth as f32;
     let f49 = frame([0.0; 3], 0.0, vec![label(1, "cup")], |u, v| {
         block(49, u, v).then_some((2.0, 1))
     });

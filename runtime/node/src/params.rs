@@ -274,7 +274,7 @@ impl Default for CameraParams {
             max_depth: 5.0,
             render_every_m: 0.25,
             render_every_deg: 10.0,
-            seen_min_pixels: 50,
+            seen_min_pixels: 3,
             seen_max_depth: 5.0,
             height_m: 1.06,
             tilt_deg: 20.0,
