@@ -31,7 +31,9 @@ pub const ARRIVAL_MARGIN_M: f64 = 0.1;
 fn rect_distance(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> f64 {
     let dx = (min[0] - p[0]).max(p[0] - max[0]).max(0.0);
     let dy = (min[1] - p[1]).max(p[1] - max[1]).max(0.0);
-    dx.hypot(dy)
+    // Not `hypot`: this runs for every cell near a goal object and every cell A* pushes
+    // towards one, and metre-scale values need none of its overflow care.
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// The point of an axis-aligned rectangle nearest to `p`.
