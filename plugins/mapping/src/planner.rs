@@ -22,9 +22,9 @@ pub const OBJECT_SEARCH_M: f64 = 3.0;
 /// good: a box rasterised to 5 cm cells makes a few centimetres meaningless, and among
 /// them the cheapest to reach is taken rather than one round the far side.
 pub const APPROACH_SLACK_M: f64 = 0.15;
-/// A base stops within its arrival tolerance of a path's end, short of it along the
-/// path: approach cells this far inside `reach` are taken when the nearest allows, so
-/// that stopping point is still within reach.
+/// A base stops within its arrival tolerance of a path's end (actuation's
+/// `reach_tolerance`, 0.1 m), short of it along the path: approach cells this far inside
+/// `reach` are taken when the nearest allows, so that stopping point is still in reach.
 pub const ARRIVAL_MARGIN_M: f64 = 0.1;
 
 /// Distance from a point to an axis-aligned rectangle (0 inside).
@@ -165,7 +165,7 @@ impl Planner {
         let Some(cells) = search(bev, start, target, &mut self.astar) else {
             return none;
         };
-        Self::reply(bev, from, start_moved, &cells, end)
+        Self::reply(bev, from, start_moved, &cells, end, true)
     }
 
     /// The cheapest path to any cell of the best approach tier within `APPROACH_SLACK_M`
@@ -203,22 +203,20 @@ impl Planner {
             &mut self.astar,
         );
         match cells {
-            Some(cells) => PathReply {
-                reaches: !beyond,
-                ..Self::reply(bev, from, start_moved, &cells, None)
-            },
+            Some(cells) => Self::reply(bev, from, start_moved, &cells, None, !beyond),
             None => PathReply::none(),
         }
     }
 
     /// Waypoints from `from` along the pruned cells; the last is `end` when given (an
-    /// exact goal point), else the last cell's centre.
+    /// exact goal point), else the last cell's centre. `reaches`: see `PathReply`.
     fn reply(
         bev: &Bev,
         from: [f64; 2],
         start_moved: bool,
         cells: &[usize],
         end: Option<[f64; 2]>,
+        reaches: bool,
     ) -> PathReply {
         let (Some(&start), Some(&target)) = (cells.first(), cells.last()) else {
             return PathReply::none();
@@ -246,7 +244,7 @@ impl Planner {
         PathReply {
             length: Some(length),
             waypoints,
-            reaches: true,
+            reaches,
         }
     }
 }

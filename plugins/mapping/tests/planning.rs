@@ -139,8 +139,19 @@ fn mapper_on_free_floor() -> Mapper {
     mapper
 }
 
-/// The path from the origin to object `instance`.
-fn path_to(mapper: &mut Mapper, instance: u32) -> cmar_msgs::PathReply {
+/// Observes object `instance` with the box `min`..`max` (z from 0 to 0.9 m) and plans
+/// from the origin to it.
+fn path_to_box(
+    mapper: &mut Mapper,
+    instance: u32,
+    min: [f64; 2],
+    max: [f64; 2],
+) -> cmar_msgs::PathReply {
+    let bbox = Aabb3 {
+        min: [min[0], min[1], 0.0],
+        max: [max[0], max[1], 0.9],
+    };
+    mapper.observe_objects(&observed(instance, bbox));
     mapper
         .path(&PathRequest {
             from: [0.0, 0.0],
@@ -156,17 +167,13 @@ fn an_object_goal_ends_next_to_its_box_on_the_near_side() {
     // A cabinet against a wall that runs along x = 3.6 .. 3.65.
     paint(bev, [3.6, -4.0], [3.65, 4.0], Cell::Occupied);
     paint(bev, [3.0, -0.4], [3.6, 0.4], Cell::Occupied);
-    let bbox = Aabb3 {
-        min: [3.0, -0.4, 0.0],
-        max: [3.6, 0.4, 0.9],
-    };
-    mapper.observe_objects(&observed(30, bbox));
-    let reply = path_to(&mut mapper, 30);
+    let (min, max) = ([3.0, -0.4], [3.6, 0.4]);
+    let reply = path_to_box(&mut mapper, 30, min, max);
     let len = reply.length.expect("a path to the cabinet");
     let end = *reply.waypoints.last().unwrap();
     let reach = Params::default().fetch.reach;
-    let dx = (bbox.min[0] - end[0]).max(end[0] - bbox.max[0]).max(0.0);
-    let dy = (bbox.min[1] - end[1]).max(end[1] - bbox.max[1]).max(0.0);
+    let dx = (min[0] - end[0]).max(end[0] - max[0]).max(0.0);
+    let dy = (min[1] - end[1]).max(end[1] - max[1]).max(0.0);
     let d = dx.hypot(dy);
     assert!(d <= reach, "{end:?} is {d} m from the box");
     // Near-nearest reachable: just outside the inflation, in front of the cabinet.
@@ -197,12 +204,7 @@ fn an_object_behind_a_closed_door_gets_a_path_that_does_not_reach_it() {
     paint(bev, [2.0, -2.0], [2.05, 2.0], Cell::Occupied);
     paint(bev, [5.95, -2.0], [6.0, 2.0], Cell::Occupied);
     // A cabinet in its middle, more than reach from any cell outside.
-    let bbox = Aabb3 {
-        min: [3.8, -0.3, 0.0],
-        max: [4.2, 0.3, 0.9],
-    };
-    mapper.observe_objects(&observed(31, bbox));
-    let reply = path_to(&mut mapper, 31);
+    let reply = path_to_box(&mut mapper, 31, [3.8, -0.3], [4.2, 0.3]);
     // Actuation can still drive as close as the map allows: to the wall.
     let end = *reply.waypoints.last().expect("a path towards the room");
     assert!(end[0] < 2.0, "{end:?}");
@@ -227,12 +229,7 @@ fn an_object_is_not_reached_through_a_wall() {
         }
     }
     paint(bev, [3.6, -0.5], [4.3, 0.5], Cell::Occupied);
-    let bbox = Aabb3 {
-        min: [3.6, -0.5, 0.0],
-        max: [4.3, 0.5, 0.75],
-    };
-    mapper.observe_objects(&observed(32, bbox));
-    let reply = path_to(&mut mapper, 32);
+    let reply = path_to_box(&mut mapper, 32, [3.6, -0.5], [4.3, 0.5]);
     assert!(reply.reaches, "{reply:?}");
     let end = *reply.waypoints.last().unwrap();
     assert!(end[0] > 3.55, "reached through the wall from {end:?}");

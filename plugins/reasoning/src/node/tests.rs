@@ -44,6 +44,17 @@ struct World {
     observations: Vec<(u64, Vec<ObservedObject>)>,
 }
 
+impl World {
+    /// An apple search in a world that shows nothing.
+    fn seeing_nothing() -> Self {
+        World {
+            keys: keys(),
+            target: TargetSpec::Category("apple".into()),
+            observations: vec![],
+        }
+    }
+}
+
 impl Node for World {
     fn spec(&self) -> NodeSpec {
         NodeSpec::new("world", Role::Bridge)
@@ -380,11 +391,7 @@ impl Planner for Prober {
 
 #[test]
 fn an_object_whose_path_ends_short_of_it_is_unreachable_to_planners() {
-    let world = World {
-        keys: keys(),
-        target: TargetSpec::Category("apple".into()),
-        observations: vec![],
-    };
+    let world = World::seeing_nothing();
     let r = run(world, Box::new(Prober), GoalState::Succeeded, 10);
     let (_, last) = r.statuses.last().unwrap();
     assert_eq!(last.state, TaskState::Failed("Some(3.0) None".into()));
@@ -392,11 +399,7 @@ fn an_object_whose_path_ends_short_of_it_is_unreachable_to_planners() {
 
 #[test]
 fn consecutive_failures_end_the_task_and_blacklist_targets() {
-    let world = World {
-        keys: keys(),
-        target: TargetSpec::Category("apple".into()),
-        observations: vec![],
-    };
+    let world = World::seeing_nothing();
     let r = run(
         world,
         Box::new(GreedyPlanner::new()),
@@ -429,11 +432,7 @@ fn consecutive_failures_end_the_task_and_blacklist_targets() {
 
 #[test]
 fn open_becomes_reach_then_open() {
-    let world = World {
-        keys: keys(),
-        target: TargetSpec::Category("apple".into()),
-        observations: vec![],
-    };
+    let world = World::seeing_nothing();
     let r = run(world, Box::new(Opener), GoalState::Succeeded, 8);
     let kinds: Vec<&GoalKind> = r.goals.iter().map(|(_, g)| &g.kind).collect();
     assert_eq!(kinds[1], &GoalKind::Reach { instance: 7 });
