@@ -193,6 +193,27 @@ impl Bev {
         }
     }
 
+    /// Frees the occupied cells, walls excepted, that the rectangle `min`..`max` touches:
+    /// what stood there is gone (a door panel that was opened), and the
+    /// next frames mark again whatever part of it still stands. Returns the cells that
+    /// changed.
+    pub fn clear_obstacles_in(&mut self, min: [f64; 2], max: [f64; 2]) -> u32 {
+        let lo = self.geom.cell_of(min);
+        let hi = self.geom.cell_of(max);
+        let mut changed = 0;
+        for r in lo.1..=hi.1 {
+            for c in lo.0..=hi.0 {
+                let Some(i) = self.geom.index_checked((c, r)) else {
+                    continue;
+                };
+                if self.cells[i] == Cell::Occupied && !self.walls[i] {
+                    changed += self.write(i, Cell::Free) as u32;
+                }
+            }
+        }
+        changed
+    }
+
     fn write(&mut self, i: usize, new: Cell) -> bool {
         let old = self.cells[i];
         if old == new {

@@ -82,6 +82,8 @@ pub struct Mapper {
     objects: BTreeMap<u32, Aabb3>,
     /// Category and last viewpoint of each object.
     meta: BTreeMap<u32, (String, [f64; 2])>,
+    /// Whether each door was open when perception last reported it.
+    door_open: BTreeMap<u32, bool>,
     robot: Option<Pose2>,
     topo: Option<Topology>,
     /// (map revision, object revision) the topology was built for.
@@ -100,6 +102,7 @@ impl Mapper {
             scratch: FrontierScratch::default(),
             objects: BTreeMap::new(),
             meta: BTreeMap::new(),
+            door_open: BTreeMap::new(),
             robot: None,
             topo: None,
             topo_revision: None,
@@ -148,6 +151,24 @@ impl Mapper {
                 };
                 self.meta
                     .insert(o.instance, (o.category.clone(), viewpoint));
+                if o.category.eq_ignore_ascii_case(DOOR_CATEGORY) {
+                    self.note_door(o.instance, o.open, &o.bbox);
+                }
+            }
+        }
+    }
+
+    /// A door reported open that was last reported closed: its panel no longer blocks
+    /// the doorway, so the cells its box covers are cleared (walls kept). Why not wait
+    /// for the frames: the one frame after an open passes few rays through the cells at
+    /// the doorway's ends, too few to clear them, and with the inflation those cells
+    /// alone keep a 0.9 m doorway shut.
+    fn note_door(&mut self, instance: u32, open: bool, bbox: &Aabb3) {
+        let was_closed = self.door_open.insert(instance, open) == Some(false);
+        if open && was_closed {
+            if let Some(bev) = self.bev.as_mut() {
+                let (min, max) = ([bbox.min[0], bbox.min[1]], [bbox.max[0], bbox.max[1]]);
+                bev.clear_obstacles_in(min, max);
             }
         }
     }

@@ -212,6 +212,67 @@ fn an_object_behind_a_closed_door_gets_a_path_that_does_not_reach_it() {
     assert!(!reply.reaches, "{reply:?}");
 }
 
+/// A door observation: the box `min`..`max` (2 m tall), open or closed.
+fn door(instance: u32, min: [f64; 2], max: [f64; 2], open: bool) -> ObjectObservations {
+    let mut obs = observed(
+        instance,
+        Aabb3 {
+            min: [min[0], min[1], 0.0],
+            max: [max[0], max[1], 2.0],
+        },
+    );
+    obs.objects[0].category = "door".into();
+    obs.objects[0].open = open;
+    obs
+}
+
+#[test]
+fn an_opened_door_opens_the_doorway_on_the_map() {
+    let mut mapper = mapper_on_free_floor();
+    let bev = mapper.bev_or_create([0.0, 0.0]);
+    let g = *bev.geometry();
+    // A room x 2 .. 6, y -2 .. 2 with wall cells all round, and a 0.9 m doorway in its
+    // west wall (y -0.45 .. 0.45) shut by a panel the frames marked occupied.
+    for r in 0..g.height as i32 {
+        for c in 0..g.width as i32 {
+            let p = g.centre_of((c, r));
+            let in_box = (2.0..=6.0).contains(&p[0]) && (-2.0..=2.0).contains(&p[1]);
+            let inner = (2.05..=5.95).contains(&p[0]) && (-1.95..=1.95).contains(&p[1]);
+            if in_box && !inner {
+                if p[0] <= 2.05 && (-0.45..=0.45).contains(&p[1]) {
+                    bev.set((c, r), Cell::Occupied);
+                } else {
+                    bev.set_wall((c, r));
+                }
+            }
+        }
+    }
+    let (door_min, door_max) = ([2.0, -0.5], [2.05, 0.5]);
+    mapper.observe_objects(&door(40, door_min, door_max, false));
+    let shut = path_to_box(&mut mapper, 31, [3.8, -0.3], [4.2, 0.3]);
+    assert!(!shut.reaches, "{shut:?}");
+
+    mapper.observe_objects(&door(40, door_min, door_max, true));
+    let bev = mapper.bev().unwrap();
+    for r in 0..g.height as i32 {
+        for c in 0..g.width as i32 {
+            let p = g.centre_of((c, r));
+            let i = g.index((c, r));
+            if p[0] <= 2.05 && p[0] >= 2.0 && (-0.45..=0.45).contains(&p[1]) {
+                assert_ne!(bev.cell(i), Cell::Occupied, "doorway cell {p:?}");
+            }
+            // The walls either side of the doorway stand.
+            if (2.0..=2.05).contains(&p[0]) && (0.55..=2.0).contains(&p[1]) {
+                assert!(bev.is_wall(i), "wall cell {p:?}");
+            }
+        }
+    }
+    let open = path_to_box(&mut mapper, 31, [3.8, -0.3], [4.2, 0.3]);
+    assert!(open.reaches, "{open:?}");
+    let end = *open.waypoints.last().unwrap();
+    assert!(end[0] > 2.05, "{end:?}");
+}
+
 #[test]
 fn an_object_is_not_reached_through_a_wall() {
     let mut mapper = mapper_on_free_floor();
