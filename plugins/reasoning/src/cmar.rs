@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::baselines::{doors, Menu};
 use crate::choice;
 use crate::container_order::{self, Remaining, Weights};
-use crate::f3dsg::{GraphBuilder, SceneGraph};
+use crate::f3dsg::{centre_xy, GraphBuilder, SceneGraph};
 use crate::oracle::PathOracle;
 use crate::planner::{
     path_from_robot, target_text, usage_of, visit, visited, Action, Belief, Decision, PlanError,
@@ -319,6 +319,73 @@ impl CmarPlanner {
     }
 }
 
+/// The door an `open(door)` action acts on.
+fn door_of(action: &Action) -> Option<u32> {
+    match action {
+        Action::Open { instance } | Action::Inspect { instance } => Some(*instance),
+        _ => None,
+    }
+}
+
+/// What each closed door leads to: every area with containers left to visit, none of
+/// them reachable, goes to the door nearest to one of them. Why: a door scored as a
+/// bare "door" (P ≈ 0.1) loses to every reachable area, so with memory of a kitchen
+/// behind it CMAR first inspects everything else; scored by what lies behind it, it is
+/// opened when that is the best bet.
+fn behind_doors(
+    g: &SceneGraph,
+    belief: &Belief,
+    reachable: &[(usize, f64)],
+    door_actions: &[Action],
+) -> BTreeMap<u32, Vec<usize>> {
+    let doors: Vec<(u32, [f64; 2])> = door_actions
+        .iter()
+        .filter_map(door_of)
+        .filter_map(|d| Some((d, centre_xy(&belief.objects.get(&d)?.bbox))))
+        .collect();
+    let mut behind: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for area in &g.areas {
+        if reachable.iter().any(|&(a, _)| a == area.id) {
+            continue;
+        }
+        let left: Vec<[f64; 2]> = area
+            .containers
+            .iter()
+            .filter(|&&c| !visited(belief, c))
+            .filter_map(|c| Some(centre_xy(&belief.objects.get(c)?.bbox)))
+            .collect();
+        let nearest = doors
+            .iter()
+            .filter_map(|&(d, at)| {
+                let gap = left
+                    .iter()
+                    .map(|p| (p[0] - at[0]).hypot(p[1] - at[1]))
+                    .min_by(f64::total_cmp)?;
+                Some((d, gap))
+            })
+            .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        if let Some((d, _)) = nearest {
+            behind.entry(d).or_default().push(area.id);
+        }
+    }
+    behind
+}
+
+/// A door candidate takes the room and containers of the areas behind it.
+fn lead_to(c: &mut Cand, g: &SceneGraph, belief: &Belief, areas: &[usize]) {
+    let containers = areas
+        .iter()
+        .filter_map(|&a| g.areas.get(a))
+        .flat_map(|a| a.containers.iter())
+        .filter(|&&k| !visited(belief, k))
+        .filter_map(|k| belief.objects.get(k).map(|o| o.category.clone()));
+    c.containers.extend(containers);
+    c.room = areas
+        .iter()
+        .find_map(|&a| g.area_room_label(a))
+        .map(str::to_string);
+}
+
 impl Planner for CmarPlanner {
     fn name(&self) -> &str {
         &self.name
@@ -402,7 +469,11 @@ impl Planner for CmarPlanner {
         }
         let mut closed = Menu::default();
         doors(belief, oracle, &mut closed)?;
-        for (c, a) in closed.cands.into_iter().zip(closed.actions) {
+        let behind = behind_doors(&g, belief, &areas, &closed.actions);
+        for (mut c, a) in closed.cands.into_iter().zip(closed.actions) {
+            if let Some(hidden) = door_of(&a).and_then(|d| behind.get(&d)) {
+                lead_to(&mut c, &g, belief, hidden);
+            }
             cands.push(c);
             actions.push((None, a));
         }
@@ -503,7 +574,7 @@ pub(crate) mod tests {
         Accounting, Answer, AreaFunction, AreaProposal, Classified, CommonsenseError,
         Decision as Answered, ObjectRole, Ranking, RoomLabel, Satisfaction, Scored, Source, Task,
     };
-    use cmar_msgs::{Aabb3, ObservedObject, TargetSpec};
+    use cmar_msgs::{Aabb3, GraphNode, MapTopology, ObservedObject, TargetSpec};
 
     /// A fixed reasoner: the listed names are containers, every room's containers form
     /// one storage area, rankings follow `p` by candidate name (0.1 otherwise), and the
@@ -544,13 +615,19 @@ pub(crate) mod tests {
                     reason: "all together".into(),
                     containers: containers.iter().map(|c| c.id.clone()).collect(),
                 }]),
+                // A candidate holding a listed container is worth that container.
                 Task::Rank { candidates, .. } | Task::Relocate { candidates, .. } => {
                     Answer::Ranking(Ranking {
                         ranked: candidates
                             .iter()
                             .map(|c| Scored {
                                 id: c.id.clone(),
-                                p: p_of(&c.name),
+                                p: c
+                                    .containers
+                                    .iter()
+                                    .filter(|k| self.p.iter().any(|(n, _)| n == k))
+                                    .map(|k| p_of(k))
+                                    .fold(p_of(&c.name), f64::max),
                             })
                             .collect(),
                     })
@@ -695,5 +772,53 @@ pub(crate) mod tests {
         // Nothing left: no frontier either.
         let d = p.decide(&b, &mut oracle).unwrap();
         assert!(matches!(d.action, Action::GiveUp(_)));
+    }
+
+    #[test]
+    fn a_closed_door_is_worth_the_remembered_area_behind_it() {
+        // Two rooms: the robot's, with a drawer; behind a closed door, a remembered
+        // fridge no path reaches while the door is shut.
+        let mut b = belief(vec![], vec![]);
+        b.target = TargetSpec::Category("milk".into());
+        let mut door = boxed(30, "door", [4.0, -0.45, 0.0], [4.05, 0.45, 2.0], true);
+        door.seen = true;
+        for o in [
+            boxed(10, "drawer", [1.0, 0.0, 0.0], [1.5, 0.5, 0.8], true),
+            boxed(11, "fridge", [8.0, 0.0, 0.0], [8.8, 0.7, 1.8], true),
+            door,
+        ] {
+            b.objects.insert(o.instance, o);
+        }
+        b.topology = Arc::new(MapTopology {
+            nodes: vec![
+                GraphNode {
+                    id: 0,
+                    position: [1.0, 1.0],
+                    room: Some(0),
+                },
+                GraphNode {
+                    id: 1,
+                    position: [8.0, 1.0],
+                    room: Some(1),
+                },
+            ],
+            object_nodes: vec![(10, 0), (11, 1), (30, 0)],
+            ..MapTopology::default()
+        });
+        let stub = || StubReasoner {
+            containers: vec!["drawer", "fridge"],
+            p: vec![("fridge", 0.9), ("drawer", 0.2)],
+        };
+        let mut oracle = TableOracle::new()
+            .object(10, Some(2.0))
+            .object(11, None)
+            .object(30, Some(3.0));
+        let d = planner(stub()).decide(&b, &mut oracle).unwrap();
+        assert_eq!(d.action, Action::Open { instance: 30 }, "{}", d.reason);
+
+        // With nothing remembered behind it, the door is a bare door again.
+        b.objects.remove(&11);
+        let d = planner(stub()).decide(&b, &mut oracle).unwrap();
+        assert_eq!(d.action, Action::Open { instance: 10 }, "{}", d.reason);
     }
 }
