@@ -622,8 +622,7 @@ pub(crate) mod tests {
                             .iter()
                             .map(|c| Scored {
                                 id: c.id.clone(),
-                                p: c
-                                    .containers
+                                p: c.containers
                                     .iter()
                                     .filter(|k| self.p.iter().any(|(n, _)| n == k))
                                     .map(|k| p_of(k))
