@@ -34,6 +34,9 @@ pub struct ThinScratch {
     /// candidate is one lookup.
     code: Vec<u8>,
     mark: Vec<bool>,
+    /// Per pixel, bit k: it failed subiteration k's test with its current code, so it
+    /// fails again until a neighbour goes.
+    failed: Vec<u8>,
     cand: Vec<u32>,
     keep: Vec<u32>,
     del: Vec<u32>,
@@ -51,6 +54,8 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     s.code.resize(len, 0);
     s.mark.clear();
     s.mark.resize(len, false);
+    s.failed.clear();
+    s.failed.resize(len, 0);
     s.cand.clear();
     for r in 0..h {
         let dst = &mut s.img[(r + 1) * pw + 1..(r + 1) * pw + 1 + w];
@@ -89,19 +94,28 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     }
     loop {
         let mut changed = false;
-        for lut in &luts {
+        for (sub, lut) in luts.iter().enumerate() {
             // Decide on the state before this subiteration (the algorithm is parallel),
-            // then delete.
+            // then delete. A pixel that failed both tests with its current code leaves
+            // the candidates until a neighbour goes: the skeleton would otherwise be
+            // re-tested every subiteration to the end.
             s.del.clear();
             s.keep.clear();
             for &p in &s.cand {
-                if lut[s.code[p as usize] as usize] {
+                let q = p as usize;
+                if lut[s.code[q] as usize] {
                     s.del.push(p);
                 } else {
-                    s.keep.push(p);
+                    s.failed[q] |= 1 << sub;
+                    if s.failed[q] == 3 {
+                        s.mark[q] = false;
+                    } else {
+                        s.keep.push(p);
+                    }
                 }
             }
             if s.del.is_empty() {
+                std::mem::swap(&mut s.cand, &mut s.keep);
                 continue;
             }
             changed = true;
@@ -112,6 +126,7 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
                 for (k, o) in off.iter().enumerate() {
                     let q = (p as isize + o) as usize;
                     s.code[q] &= !(1u8 << ((k + 4) & 7));
+                    s.failed[q] = 0;
                     if s.img[q] == 1 && !s.mark[q] {
                         s.mark[q] = true;
                         s.keep.push(q as u32);
@@ -171,5 +186,75 @@ mod tests {
         assert_eq!(rows, vec![4], "one line through the middle of the bar");
         let n = m.iter().filter(|&&b| b).count();
         assert!(n >= 30, "long enough: {n}");
+    }
+
+    /// scikit-image's `thin` as written there: whole-image passes until nothing changes.
+    fn thin_by_full_passes(mask: &mut [bool], w: usize, h: usize) {
+        let luts = [table(&G123), table(&G123P)];
+        let at = |m: &[bool], c: isize, r: isize| {
+            c >= 0
+                && r >= 0
+                && (c as usize) < w
+                && (r as usize) < h
+                && m[r as usize * w + c as usize]
+        };
+        loop {
+            let mut changed = false;
+            for lut in &luts {
+                let before = mask.to_vec();
+                for r in 0..h as isize {
+                    for c in 0..w as isize {
+                        if !before[r as usize * w + c as usize] {
+                            continue;
+                        }
+                        let n = [
+                            (1, 0),
+                            (1, -1),
+                            (0, -1),
+                            (-1, -1),
+                            (-1, 0),
+                            (-1, 1),
+                            (0, 1),
+                            (1, 1),
+                        ];
+                        let code = n.iter().enumerate().fold(0u8, |acc, (k, (dc, dr))| {
+                            acc | (at(&before, c + dc, r + dr) as u8) << k
+                        });
+                        if lut[code as usize] {
+                            mask[r as usize * w + c as usize] = false;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    #[test]
+    fn matches_whole_image_passes_on_random_blobs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut scratch = ThinScratch::default();
+        for _ in 0..40 {
+            let (w, h) = (rng.gen_range(5..60), rng.gen_range(5..60));
+            // Unions of rectangles with holes: rooms, furniture, doorways.
+            let mut m = vec![false; w * h];
+            for k in 0..rng.gen_range(1..8) {
+                let (c0, r0) = (rng.gen_range(0..w), rng.gen_range(0..h));
+                let (c1, r1) = (rng.gen_range(c0..w), rng.gen_range(r0..h));
+                for r in r0..=r1 {
+                    for c in c0..=c1 {
+                        m[r * w + c] = k % 3 != 2;
+                    }
+                }
+            }
+            let mut want = m.clone();
+            thin_by_full_passes(&mut want, w, h);
+            thin(&mut m, w, h, &mut scratch);
+            assert_eq!(m, want, "{w} x {h}");
+        }
     }
 }
