@@ -3,10 +3,13 @@ which objects and doors are open, the differential drive with the Fetch limits (
 the command, slew within the acceleration limits, integrate over dt with the midpoint
 heading), the reach and "reached" rules, object interactions, collisions and the seen set.
 
-What differs from the headless sim is only *where collisions come from*: `collides_at`
-is supplied by the simulator (pybullet's contact queries on the Fetch base in `physics`),
-so the base is driven kinematically by cmd_vel and stopped by the physics engine's
-geometry rather than by 2-D rectangles.
+What differs from the headless sim is only *where collisions come from*: `clearance_at`
+is supplied by the simulator (pybullet's closest-point queries on the Fetch base in
+`physics`), so the base is driven kinematically by cmd_vel and stopped by the physics
+engine's geometry rather than by 2-D rectangles. The real base's collision mesh is not a
+perfect circle about the base frame, so a turn in place can swing it a few millimetres
+into the footprint margin; from there a move that does not bring it closer is allowed,
+or the base would be pinned for good (every small step back still inside the margin).
 """
 
 from __future__ import annotations
@@ -22,13 +25,13 @@ class ArticulateError(Exception):
 
 
 class World:
-    def __init__(self, scene: Scene, start, fetch: dict, dt: float, collides_at: Callable[[tuple], bool]):
+    def __init__(self, scene: Scene, start, fetch: dict, dt: float, clearance_at: Callable[[tuple], float]):
         self.scene = scene
         self.ids = InstanceIds(scene)
         self.structure = Structure(scene)
         self.fetch = fetch
         self.dt = dt
-        self.collides_at = collides_at
+        self.clearance_at = clearance_at
         self.object_open = [o.open for o in scene.objects]
         self.door_open = [bool(d["open"]) for d in scene.doors]
         self.pose = tuple(start)
@@ -44,7 +47,7 @@ class World:
 
     def step(self, cmd: dict) -> bool:
         """One tick of the drive; False when the translation was refused by a collision
-        (the rotation still happens: turning in place never moves a round footprint)."""
+        (the rotation still happens: the base is round to within millimetres)."""
         f = self.fetch
         dt = self.dt
         want_v = _clamp(_finite(cmd["linear"]), -f["max_linear"], f["max_linear"])
@@ -58,7 +61,7 @@ class World:
         nxt = (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), wrap_angle(yaw + w * dt))
         moved = v * dt
         half = (0.5 * (x + nxt[0]), 0.5 * (y + nxt[1]))
-        if moved != 0.0 and (self.collides_at(nxt) or self.collides_at((half[0], half[1], nxt[2]))):
+        if moved != 0.0 and self._refused([nxt, (half[0], half[1], nxt[2])]):
             self.pose = (x, y, wrap_angle(yaw + w * dt))
             self.linear = 0.0
             self.angular = w
@@ -69,6 +72,12 @@ class World:
         self.angular = w
         self.distance += abs(moved)
         return True
+
+    def _refused(self, poses) -> bool:
+        """A translation through `poses` is refused when one of them is in collision and
+        closer to it than the base is now (a base already inside the margin may leave)."""
+        worst = min(self.clearance_at(q) for q in poses)
+        return worst < 0.0 and worst < self.clearance_at(self.pose)
 
     def footprint_of(self, entity):
         kind, i = entity

@@ -38,14 +38,14 @@ CMAR = Path(os.environ.get("CMAR_BIN", REPO / "target" / "ci" / "cmar"))
 # sighting reroutes a whole episode (greedy spoon/1: OI 12 / 57.7 m vs 7 / 17.1 m). What
 # is left differs a little: pybullet's Fetch collision cylinder (0.300 +- 0.005 m against
 # the headless 0.30 m circle), its renderer and its kinematics; pybullet's distances come
-# out about a quarter longer with the same containers opened (the cause is not isolated:
+# out up to a fifth longer with the same containers opened (the cause is not isolated:
 # it grew with the shorter pure-pursuit lookahead, which turns in place more often). A
 # failed episode's OI and DT only say where the stack gave up (SPL is 0 either way), so
 # they are not compared.
 # Measured (greedy; headless with the Fetch mount vs pybullet; success, OI, DT):
-#   toothbrush/5  False 12 77.97 m  vs  False 11 56.77 m  (both fail: compared on success)
-#   spoon/1       True   7 15.73 m  vs  True   7 19.61 m  (+24.7 % DT)
-#   remote/3      True  10 24.66 m  vs  True  10 29.75 m  (+20.6 % DT)
+#   toothbrush/5  False 12 68.85 m  vs  False 12 77.95 m  (both fail: compared on success)
+#   spoon/1       True   7 15.73 m  vs  True   7 18.79 m  (+19.4 % DT)
+#   remote/3      True  10 24.66 m  vs  True  10 24.03 m  (-2.6 % DT)
 OI_TOLERANCE = 1
 DT_TOLERANCE = 0.30
 EPISODE_TIMEOUT = 240

@@ -186,6 +186,37 @@ def test_doors_are_revolute_and_an_open_door_lies_against_its_wall(params, house
     c.close()
 
 
+def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, house):
+    # remote/3 in the bedroom: the door (x 2..3 on the wall y = 6.2) swung open lies flat
+    # along the wall, its free end at (2.0, 6.29). The base stopped beside it and turned in
+    # place, which swings Fetch's not quite round collision mesh 1-2 mm into the 2 cm
+    # margin; every small step then "collided" and the base was pinned for good.
+    c = SimCore(params)
+    c.reset(episode(house, 2.5, 6.7, -math.pi / 2, target="remote"))
+    c.on_tick()
+    j = [d["id"] for d in c.run.world.scene.doors].index("door_bedroom")
+    c.on_input(c.keys.articulate, "Articulate", {"instance": c.run.world.ids.door(j), "action": ("Open", None)})
+    c.on_tick()
+    assert c.run.world.door_open[j]
+    pinned = (2.2085727, 6.5051758, -0.9905706)
+    physics = c.run.physics
+    assert physics.collides_at(pinned), "the pose must start inside the margin"
+    c.run.world.pose = pinned
+    physics.fetch.place(pinned)
+    # Forward (towards the door's end) stays refused; backing away is allowed.
+    for _ in range(10):
+        c.on_input(c.keys.cmd_vel, "CmdVel", {"linear": 0.3, "angular": 0.0})
+        c.on_tick()
+    assert c.run.world.pose[:2] == pinned[:2]
+    for _ in range(20):
+        c.on_input(c.keys.cmd_vel, "CmdVel", {"linear": -0.3, "angular": 0.0})
+        c.on_tick()
+    x, y, _ = c.run.world.pose
+    assert math.hypot(x - pinned[0], y - pinned[1]) > 0.05
+    assert physics.clearance_at(c.run.world.pose) >= 0.0
+    c.close()
+
+
 def test_a_terminal_status_freezes_the_ground_truth_and_stops_ticking(core):
     core.on_tick()
     core.on_input(core.keys.task_status, "TaskStatus",
