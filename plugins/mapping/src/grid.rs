@@ -4,6 +4,21 @@
 /// A cell as (column, row); column grows with world x, row with world y.
 pub type CellXY = (i32, i32);
 
+/// Neighbour offsets (dc, dr) counter-clockwise from east: E, NE, N, NW, W, SW, S, SE
+/// (rows grow with y, so "N" is row − 1). Bit k of a thinning neighbourhood code is the
+/// neighbour at `N8_CCW[k]` (scikit-image's correlation mask), and the skeleton walk
+/// visits neighbours in this fixed order, the one the Python reference uses.
+pub const N8_CCW: [CellXY; 8] = [
+    (1, 0),
+    (1, -1),
+    (0, -1),
+    (-1, -1),
+    (-1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
 /// Cells per side at most: a mistyped resolution (1 mm instead of 5 cm) must give a
 /// smaller map, not a multi-gigabyte allocation. 4096 is 40 m at 1 cm.
 pub const MAX_CELLS_PER_SIDE: u32 = 4096;

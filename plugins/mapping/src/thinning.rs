@@ -150,6 +150,7 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::N8_CCW;
 
     /// The docstring example of `skimage.morphology.thin`.
     #[test]
@@ -207,18 +208,8 @@ mod tests {
                         if !before[r as usize * w + c as usize] {
                             continue;
                         }
-                        let n = [
-                            (1, 0),
-                            (1, -1),
-                            (0, -1),
-                            (-1, -1),
-                            (-1, 0),
-                            (-1, 1),
-                            (0, 1),
-                            (1, 1),
-                        ];
-                        let code = n.iter().enumerate().fold(0u8, |acc, (k, (dc, dr))| {
-                            acc | (at(&before, c + dc, r + dr) as u8) << k
+                        let code = N8_CCW.iter().enumerate().fold(0u8, |acc, (k, &(dc, dr))| {
+                            acc | (at(&before, c + dc as isize, r + dr as isize) as u8) << k
                         });
                         if lut[code as usize] {
                             mask[r as usize * w + c as usize] = false;

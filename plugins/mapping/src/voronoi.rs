@@ -25,7 +25,7 @@ use std::collections::BTreeSet;
 use cmar_msgs::Cell;
 
 use crate::bev::Bev;
-use crate::grid::{supercover, CellXY, GridGeometry};
+use crate::grid::{supercover, CellXY, GridGeometry, N8_CCW};
 use crate::thinning::{thin, ThinScratch};
 
 /// Free cells within this distance (cells) of an obstacle are not skeleton candidates.
@@ -38,19 +38,6 @@ pub const NODE_SPACING_M: f64 = 0.6;
 pub const SPUR_MIN_M: f64 = 0.3;
 /// Cells around the explored box in the crop: unexplored, so the free space is closed.
 pub const CROP_MARGIN: i32 = 2;
-
-/// Neighbour offsets (dc, dr) in the fixed order the reference uses: E, NE, N, NW, W,
-/// SW, S, SE (rows grow with y, so "N" is row − 1).
-const N8: [(i32, i32); 8] = [
-    (1, 0),
-    (1, -1),
-    (0, -1),
-    (-1, -1),
-    (-1, 0),
-    (-1, 1),
-    (0, 1),
-    (1, 1),
-];
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraphVertex {
@@ -212,7 +199,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     let mut deg: Vec<u8> = vec![0; nv];
     for (v, &p) in pix.iter().enumerate() {
         let (c, r) = ((p as usize % w) as i32, (p as usize / w) as i32);
-        for (dc, dr) in N8 {
+        for (dc, dr) in N8_CCW {
             let Some(u) = on(c + dc, r + dr) else {
                 continue;
             };

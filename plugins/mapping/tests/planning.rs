@@ -22,6 +22,18 @@ fn paint(bev: &mut Bev, min: [f64; 2], max: [f64; 2], cell: Cell) {
     }
 }
 
+/// Marks as wall every cell whose centre satisfies `is_wall`.
+fn paint_walls(bev: &mut Bev, is_wall: impl Fn([f64; 2]) -> bool) {
+    let g = *bev.geometry();
+    for r in 0..g.height as i32 {
+        for c in 0..g.width as i32 {
+            if is_wall(g.centre_of((c, r))) {
+                bev.set_wall((c, r));
+            }
+        }
+    }
+}
+
 fn free_bev() -> Bev {
     let mut bev = Bev::new(cfg().bev, [0.0, 0.0]);
     paint(&mut bev, [-10.0, -10.0], [10.0, 10.0], Cell::Free);
@@ -233,20 +245,13 @@ fn an_opened_door_opens_the_doorway_on_the_map() {
     let g = *bev.geometry();
     // A room x 2 .. 6, y -2 .. 2 with wall cells all round, and a 0.9 m doorway in its
     // west wall (y -0.45 .. 0.45) shut by a panel the frames marked occupied.
-    for r in 0..g.height as i32 {
-        for c in 0..g.width as i32 {
-            let p = g.centre_of((c, r));
-            let in_box = (2.0..=6.0).contains(&p[0]) && (-2.0..=2.0).contains(&p[1]);
-            let inner = (2.05..=5.95).contains(&p[0]) && (-1.95..=1.95).contains(&p[1]);
-            if in_box && !inner {
-                if p[0] <= 2.05 && (-0.45..=0.45).contains(&p[1]) {
-                    bev.set((c, r), Cell::Occupied);
-                } else {
-                    bev.set_wall((c, r));
-                }
-            }
-        }
-    }
+    let doorway = |p: [f64; 2]| p[0] <= 2.05 && (-0.45..=0.45).contains(&p[1]);
+    paint_walls(bev, |p| {
+        let in_box = (2.0..=6.0).contains(&p[0]) && (-2.0..=2.0).contains(&p[1]);
+        let inner = (2.05..=5.95).contains(&p[0]) && (-1.95..=1.95).contains(&p[1]);
+        in_box && !inner && !doorway(p)
+    });
+    paint(bev, [2.0, -0.45], [2.05, 0.45], Cell::Occupied);
     let (door_min, door_max) = ([2.0, -0.5], [2.05, 0.5]);
     mapper.observe_objects(&door(40, door_min, door_max, false));
     let shut = path_to_box(&mut mapper, 31, [3.8, -0.3], [4.2, 0.3]);
@@ -279,16 +284,9 @@ fn an_object_is_not_reached_through_a_wall() {
     let bev = mapper.bev_or_create([0.0, 0.0]);
     // A wall along x = 3.5 .. 3.55 with an opening at y 3 .. 4, and a desk right
     // behind it: within arm's reach across the wall, but the way is round by the gap.
-    let g = *bev.geometry();
-    for r in 0..g.height as i32 {
-        for c in 0..g.width as i32 {
-            let p = g.centre_of((c, r));
-            let in_wall = (3.5..=3.55).contains(&p[0]) && !(3.0..=4.0).contains(&p[1]);
-            if in_wall {
-                bev.set_wall((c, r));
-            }
-        }
-    }
+    paint_walls(bev, |p| {
+        (3.5..=3.55).contains(&p[0]) && !(3.0..=4.0).contains(&p[1])
+    });
     paint(bev, [3.6, -0.5], [4.3, 0.5], Cell::Occupied);
     let reply = path_to_box(&mut mapper, 32, [3.6, -0.5], [4.3, 0.5]);
     assert!(reply.reaches, "{reply:?}");
