@@ -336,30 +336,30 @@ class PhysicsWorld:
         lo, hi = p.getAABB(body, link, physicsClientId=self.client)
         self.obstacle_boxes[k] = (lo[0], lo[1], hi[0], hi[1])
 
-    def clearance_at(self, pose, cap: float = 0.05) -> float:
-        """How far the Fetch base at `pose` stays outside the configured footprint radius
-        of the nearest wall, door panel or piece of furniture, capped at `cap`; negative
-        within it. pybullet's closest-point query on the base's collision mesh (r 0.28 m),
-        the margin up to `fetch.radius` subtracted. Moving container parts are not
-        obstacles (the grasp-free open of the paper). The robot is left at `pose`; the
-        caller places it where the drive ends up."""
+    def intrusion_at(self, pose) -> float:
+        """How deep the Fetch base at `pose` reaches into the configured footprint radius
+        of the nearest wall, door panel or piece of furniture (metres; 0 when clear):
+        pybullet's closest-point query on the base's collision mesh (r 0.28 m), with the
+        margin up to `fetch.radius`. Moving container parts are not obstacles (the
+        grasp-free open of the paper). The robot is left at `pose`; the caller places it
+        where the drive ends up."""
         self.fetch.place(pose)
         margin = max(self.radius - 0.28, 0.0)
-        pad = self.radius + cap + 0.05
+        pad = self.radius + 0.05
         x, y = pose[0], pose[1]
-        best = cap
+        deepest = 0.0
         for (body, link), (x0, y0, x1, y1) in zip(self.obstacles, self.obstacle_boxes):
             if x < x0 - pad or x > x1 + pad or y < y0 - pad or y > y1 + pad:
                 continue
-            pts = p.getClosestPoints(self.fetch.body, body, margin + cap, linkIndexA=-1, linkIndexB=link, physicsClientId=self.client)
+            pts = p.getClosestPoints(self.fetch.body, body, margin, linkIndexA=-1, linkIndexB=link, physicsClientId=self.client)
             for q in pts:
-                best = min(best, q[8] - margin)
-        return best
+                deepest = max(deepest, margin - q[8])
+        return deepest
 
     def collides_at(self, pose) -> bool:
         """Whether the Fetch base at `pose` comes within the footprint radius of an
-        obstacle (`clearance_at` below zero)."""
-        return self.clearance_at(pose) < 0.0
+        obstacle."""
+        return self.intrusion_at(pose) > 0.0
 
     def render(self, labels_of):
         """One head-camera frame at the robot's current placement: `(fields, ids present)`.

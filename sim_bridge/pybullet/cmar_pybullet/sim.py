@@ -79,7 +79,7 @@ class Run:
         self.task_request = episode.task_request(params["planner"]["step_limit"])
         scene = episode.scene
         self.physics = None
-        self.world = World(scene, episode.start, fetch, params["sim"]["dt"], self._clearance)
+        self.world = World(scene, episode.start, fetch, params["sim"]["dt"], self._intrusion)
         self.physics = PhysicsWorld(scene, self.world.ids, params["camera"], fetch, gui=gui)
         self.physics.fetch.place(episode.start)
         self.ticks = 0
@@ -95,8 +95,8 @@ class Run:
         self.finished = False
         self.frozen = None
 
-    def _clearance(self, pose):
-        return self.physics.clearance_at(pose)
+    def _intrusion(self, pose):
+        return self.physics.intrusion_at(pose)
 
     def close(self):
         if self.physics is not None:

@@ -3,7 +3,7 @@ which objects and doors are open, the differential drive with the Fetch limits (
 the command, slew within the acceleration limits, integrate over dt with the midpoint
 heading), the reach and "reached" rules, object interactions, collisions and the seen set.
 
-What differs from the headless sim is only *where collisions come from*: `clearance_at`
+What differs from the headless sim is only *where collisions come from*: `intrusion_at`
 is supplied by the simulator (pybullet's closest-point queries on the Fetch base in
 `physics`), so the base is driven kinematically by cmd_vel and stopped by the physics
 engine's geometry rather than by 2-D rectangles. The real base's collision mesh is not a
@@ -25,13 +25,13 @@ class ArticulateError(Exception):
 
 
 class World:
-    def __init__(self, scene: Scene, start, fetch: dict, dt: float, clearance_at: Callable[[tuple], float]):
+    def __init__(self, scene: Scene, start, fetch: dict, dt: float, intrusion_at: Callable[[tuple], float]):
         self.scene = scene
         self.ids = InstanceIds(scene)
         self.structure = Structure(scene)
         self.fetch = fetch
         self.dt = dt
-        self.clearance_at = clearance_at
+        self.intrusion_at = intrusion_at
         self.object_open = [o.open for o in scene.objects]
         self.door_open = [bool(d["open"]) for d in scene.doors]
         self.pose = tuple(start)
@@ -75,9 +75,17 @@ class World:
 
     def _refused(self, poses) -> bool:
         """A translation through `poses` is refused when one of them is in collision and
-        closer to it than the base is now (a base already inside the margin may leave)."""
-        worst = min(self.clearance_at(q) for q in poses)
-        return worst < 0.0 and worst < self.clearance_at(self.pose)
+        deeper in than the base is now (a base already inside the margin may leave). The
+        current pose is queried only when a pose collides."""
+        now = None
+        for q in poses:
+            depth = self.intrusion_at(q)
+            if depth > 0.0:
+                if now is None:
+                    now = self.intrusion_at(self.pose)
+                if depth > now:
+                    return True
+        return False
 
     def footprint_of(self, entity):
         kind, i = entity

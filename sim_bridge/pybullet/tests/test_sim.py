@@ -213,7 +213,7 @@ def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, 
         c.on_tick()
     x, y, _ = c.run.world.pose
     assert math.hypot(x - pinned[0], y - pinned[1]) > 0.05
-    assert physics.clearance_at(c.run.world.pose) >= 0.0
+    assert not physics.collides_at(c.run.world.pose)
     c.close()
 
 
