@@ -18,6 +18,9 @@ const UNLABELLED: u32 = u32::MAX;
 /// Padded-copy codes: the three cell states, and "beyond the crop".
 const UNEXPLORED: u8 = Cell::Unexplored as u8;
 const FREE: u8 = Cell::Free as u8;
+const OCCUPIED: u8 = Cell::Occupied as u8;
+/// Marks a padded cell the room flood has labelled.
+const SEEN: u8 = 0x80;
 const OUTSIDE: u8 = 3;
 
 /// The unexplored regions of one map state, before rooms are known.
@@ -109,17 +112,19 @@ impl Footprints {
         let Some(crop) = regions.crop else {
             return Self::default();
         };
-        let (pw, code) = (regions.pw, &regions.code);
+        let pw = regions.pw;
+        // The regions' copy of the map, each cell's code marked `SEEN` once labelled: one
+        // byte read per neighbour, the inner loop's whole cost.
+        let mut code = regions.code;
         let mut room = vec![UNLABELLED; code.len()];
-        let mut seen = vec![false; code.len()];
         // A Vec read from `head` is the FIFO.
         let mut queue: Vec<u32> = Vec::with_capacity(code.len() / 2);
         for (k, node) in graph.nodes.iter().enumerate() {
             let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
             let i = (r as usize + 1) * pw + c as usize + 1;
             if let Some(rm) = seg.room_of[k] {
-                if !seen[i] {
-                    seen[i] = true;
+                if code[i] & SEEN == 0 {
+                    code[i] |= SEEN;
                     room[i] = rm;
                     queue.push(i as u32);
                 }
@@ -134,14 +139,15 @@ impl Footprints {
             head += 1;
             for o in around {
                 let j = (i as isize + o) as usize;
-                if seen[j] || code[j] == UNEXPLORED || code[j] == OUTSIDE {
+                let c = code[j];
+                if c != FREE && c != OCCUPIED {
                     continue;
                 }
-                seen[j] = true;
+                code[j] = c | SEEN;
                 room[j] = room[i];
                 // Occupied cells are labelled but do not pass the label on: a wall
                 // belongs to the room that reached it first, not to both sides.
-                if code[j] == FREE {
+                if c == FREE {
                     queue.push(j as u32);
                 }
             }

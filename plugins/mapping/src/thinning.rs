@@ -6,6 +6,15 @@
 //! re-examines the current border: pixels that were candidates and the neighbours of
 //! deleted ones, and keeps every pixel's neighbourhood code current as pixels go, which is
 //! what keeps a rebuild within a few milliseconds.
+//!
+//! [`thin_tracked`] goes further when the mask is the next state of one it thinned
+//! before (the map a few frames later): it keeps the subiteration in which every pixel was
+//! deleted, and re-runs the algorithm only where the new mask's run can differ from the old
+//! run's — the changed pixels at first, then, subiteration by subiteration, the pixels next
+//! to any pixel present in one run and not the other. Everywhere else the old run's decision
+//! is the new run's, since the algorithm is local: same 3 × 3 states, same decision. The
+//! result is exactly the full run's (tested), and a frame that changes a few rooms costs
+//! the pixels of those rooms, not of the house.
 
 /// Neighbourhood codes whose centre pixel the first subiteration deletes (G1 ∧ G2 ∧ G3).
 const G123: [u8; 37] = [
@@ -26,9 +35,45 @@ fn table(codes: &[u8]) -> [bool; 256] {
     t
 }
 
-/// Reusable buffers.
+/// Trace value of a pixel outside the mask. A pixel deleted in subiteration `k` has
+/// `k + 1`, one in the skeleton `KEPT`: so it is present at the start of subiteration `k`
+/// exactly when its value is greater than `k`.
+const ABSENT: u32 = 0;
+const KEPT: u32 = u32::MAX;
+
+/// Where a traced mask lies on the grid: its first pixel's cell and its size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Layout {
+    origin: (i32, i32),
+    w: usize,
+    h: usize,
+}
+
+impl Layout {
+    fn contains(&self, o: &Layout) -> bool {
+        let (a, b) = (self.origin, o.origin);
+        a.0 <= b.0
+            && a.1 <= b.1
+            && b.0 + o.w as i32 <= a.0 + self.w as i32
+            && b.1 + o.h as i32 <= a.1 + self.h as i32
+    }
+}
+
+/// Reusable buffers, and the trace of the last run.
 #[derive(Debug, Clone, Default)]
 pub struct ThinScratch {
+    /// Per padded pixel of the last run: `ABSENT`, deletion subiteration + 1, or `KEPT`.
+    trace: Vec<u32>,
+    /// The last run's layout, when it was a tracked one.
+    layout: Option<Layout>,
+    /// The last trace moved into the new layout, during a tracked run.
+    old: Vec<u32>,
+    /// Pixels present in one run and not the other, and the ones to re-decide.
+    differ: Vec<u32>,
+    decide: Vec<u32>,
+    /// `stamp[p] == tick`: `p` is already in this subiteration's `decide`.
+    stamp: Vec<u32>,
+    tick: u32,
     img: Vec<u8>,
     /// Neighbourhood code of every pixel, kept current as pixels are deleted, so testing a
     /// candidate is one lookup.
@@ -45,9 +90,25 @@ pub struct ThinScratch {
 /// Thins `mask` (row-major `w * h`, true = foreground) in place. Cells beyond the grid
 /// are background, as with scikit-image's `mode='constant'`.
 pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
+    s.layout = None;
+    thin_recording(mask, w, h, s);
+}
+
+/// The neighbour offsets of a padded image of width `pw`. Bit k of a code is the
+/// neighbour at offset `off[k]`, as skimage's correlation mask
+/// [[8, 4, 2], [16, 0, 1], [32, 64, 128]] (rows are y); `off[k + 4] = -off[k]`.
+fn offsets(pw: usize) -> [isize; 8] {
+    let pwi = pw as isize;
+    [1, 1 - pwi, -pwi, -1 - pwi, -1, pwi - 1, pwi, pwi + 1]
+}
+
+/// The full run, with every pixel's deletion subiteration written to `s.trace`.
+fn thin_recording(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     let luts = [table(&G123), table(&G123P)];
     let pw = w + 2;
     let len = pw * (h + 2);
+    s.trace.clear();
+    s.trace.resize(len, ABSENT);
     s.img.clear();
     s.img.resize(len, 0);
     s.code.clear();
@@ -63,10 +124,7 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
             *d = m as u8;
         }
     }
-    // Bit k of a code is the neighbour at offset OFF[k], as skimage's correlation mask
-    // [[8, 4, 2], [16, 0, 1], [32, 64, 128]] (rows are y); OFF[k + 4] = -OFF[k].
-    let pwi = pw as isize;
-    let off: [isize; 8] = [1, 1 - pwi, -pwi, -1 - pwi, -1, pwi - 1, pwi, pwi + 1];
+    let off = offsets(pw);
     // Codes of the whole image, a row at a time (vectorisable).
     for r in 1..=h {
         let (up, mid, down) = (
@@ -87,14 +145,19 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
         }
     }
     for p in 0..len {
+        if s.img[p] == 1 {
+            s.trace[p] = KEPT;
+        }
         if s.img[p] == 1 && s.code[p] != 255 {
             s.mark[p] = true;
             s.cand.push(p as u32);
         }
     }
+    let mut step = 0u32;
     loop {
         let mut changed = false;
         for (sub, lut) in luts.iter().enumerate() {
+            step += 1;
             // Decide on the state before this subiteration (the algorithm is parallel),
             // then delete. A pixel that failed both tests with its current code leaves
             // the candidates until a neighbour goes: the skeleton would otherwise be
@@ -121,6 +184,7 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
             changed = true;
             for &p in &s.del {
                 s.img[p as usize] = 0;
+                s.trace[p as usize] = step;
             }
             for &p in &s.del {
                 for (k, o) in off.iter().enumerate() {
@@ -143,6 +207,149 @@ pub fn thin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
         let src = &s.img[(r + 1) * pw + 1..(r + 1) * pw + 1 + w];
         for (m, &v) in mask[r * w..(r + 1) * w].iter_mut().zip(src) {
             *m = v == 1;
+        }
+    }
+}
+
+/// As [`thin`], for a mask whose first pixel is grid cell `origin`: when the last run was
+/// a tracked one over a layout this one contains, only the pixels whose run can differ are
+/// re-decided (module doc); otherwise a full run. The result is the same either way.
+pub fn thin_tracked(
+    mask: &mut [bool],
+    w: usize,
+    h: usize,
+    origin: (i32, i32),
+    s: &mut ThinScratch,
+) {
+    let layout = Layout { origin, w, h };
+    match s.layout {
+        Some(last) if layout.contains(&last) => {
+            move_trace(&last, &layout, s);
+            rethin(mask, w, h, s);
+        }
+        _ => thin_recording(mask, w, h, s),
+    }
+    s.layout = Some(layout);
+}
+
+/// Moves the last trace into `s.old`, laid out as `to` (which contains `from`); the cells
+/// new to the layout were beyond the last mask, so absent from it.
+fn move_trace(from: &Layout, to: &Layout, s: &mut ThinScratch) {
+    let len = (to.w + 2) * (to.h + 2);
+    s.old.clear();
+    if from == to {
+        std::mem::swap(&mut s.old, &mut s.trace);
+    } else {
+        s.old.resize(len, ABSENT);
+        let (dx, dy) = (
+            (from.origin.0 - to.origin.0) as usize,
+            (from.origin.1 - to.origin.1) as usize,
+        );
+        let (fpw, tpw) = (from.w + 2, to.w + 2);
+        for r in 0..from.h {
+            let src = &s.trace[(r + 1) * fpw + 1..(r + 1) * fpw + 1 + from.w];
+            let at = (r + 1 + dy) * tpw + 1 + dx;
+            s.old[at..at + from.w].copy_from_slice(src);
+        }
+    }
+    if s.stamp.len() != len {
+        s.stamp.clear();
+        s.stamp.resize(len, 0);
+        s.tick = 0;
+    }
+}
+
+/// The tracked run proper: `s.old` holds the old run's trace in this layout.
+fn rethin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
+    let luts = [table(&G123), table(&G123P)];
+    let pw = w + 2;
+    let off = offsets(pw);
+    s.trace.clear();
+    s.trace.resize(pw * (h + 2), ABSENT);
+    s.differ.clear();
+    // The old run deletes nothing from subiteration `old_done` on.
+    let mut old_done = 0u32;
+    for r in 0..h {
+        for c in 0..w {
+            let p = (r + 1) * pw + c + 1;
+            let (was, is) = (s.old[p], mask[r * w + c]);
+            if was != KEPT {
+                old_done = old_done.max(was);
+            }
+            // Present in both: the old decisions stand until shown otherwise. New: not
+            // deleted yet.
+            s.trace[p] = match (is, was != ABSENT) {
+                (true, true) => was,
+                (true, false) => KEPT,
+                (false, _) => ABSENT,
+            };
+            if is != (was != ABSENT) {
+                s.differ.push(p as u32);
+            }
+        }
+    }
+    let mut step = 0u32;
+    let mut quiet = 0;
+    // Subiteration `step`: pixels whose 3 × 3 states at its start are the same in both
+    // runs decide the same, so only the pixels at or next to a difference are re-decided.
+    // A trace value only ever changes between two values greater than `step`, so writing
+    // in place keeps every pixel's state at the start of the subiteration readable, as
+    // the parallel algorithm needs.
+    while !s.differ.is_empty() {
+        if s.tick == u32::MAX {
+            s.stamp.iter_mut().for_each(|t| *t = 0);
+            s.tick = 0;
+        }
+        s.tick += 1;
+        let tick = s.tick;
+        s.decide.clear();
+        for &p in &s.differ {
+            let p = p as usize;
+            for q in std::iter::once(p).chain(off.iter().map(|&o| (p as isize + o) as usize)) {
+                if s.stamp[q] != tick {
+                    s.stamp[q] = tick;
+                    s.decide.push(q as u32);
+                }
+            }
+        }
+        let lut = &luts[(step & 1) as usize];
+        let mut deleted = false;
+        for &p in &s.decide {
+            let p = p as usize;
+            let was = s.trace[p];
+            if was <= step {
+                continue;
+            }
+            let mut code = 0u8;
+            for (k, &o) in off.iter().enumerate() {
+                code |= ((s.trace[(p as isize + o) as usize] > step) as u8) << k;
+            }
+            if lut[code as usize] {
+                s.trace[p] = step + 1;
+                deleted = true;
+            } else if was == step + 1 {
+                // The old run deleted it here; this one keeps it for now.
+                s.trace[p] = KEPT;
+            }
+        }
+        step += 1;
+        s.differ.clear();
+        for &p in &s.decide {
+            if (s.old[p as usize] > step) != (s.trace[p as usize] > step) {
+                s.differ.push(p);
+            }
+        }
+        // Two quiet subiterations after the old run's last deletion: a fixed point of
+        // both tests, where the full run stops too.
+        quiet = if deleted { 0 } else { quiet + 1 };
+        if quiet >= 2 && step >= old_done + 2 {
+            break;
+        }
+    }
+    for r in 0..h {
+        let src = &s.trace[(r + 1) * pw + 1..(r + 1) * pw + 1 + w];
+        for (m, &v) in mask[r * w..(r + 1) * w].iter_mut().zip(src) {
+            *m = v == KEPT;
         }
     }
 }
@@ -246,6 +453,75 @@ mod tests {
             thin_by_full_passes(&mut want, w, h);
             thin(&mut m, w, h, &mut scratch);
             assert_eq!(m, want, "{w} x {h}");
+        }
+    }
+
+    /// Rectangles painted on (`k % 3 != 2`) or off a `w × h` mask.
+    fn paint_rects(m: &mut [bool], w: usize, h: usize, n: usize, rng: &mut impl rand::Rng) {
+        for k in 0..n {
+            let (c0, r0) = (rng.gen_range(0..w), rng.gen_range(0..h));
+            let (c1, r1) = (
+                rng.gen_range(c0..w.min(c0 + 25)),
+                rng.gen_range(r0..h.min(r0 + 25)),
+            );
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    m[r * w + c] = k % 3 != 2;
+                }
+            }
+        }
+    }
+
+    /// A map growing frame by frame: every tracked run equals the full run on the same
+    /// crop, in its skeleton and in its whole trace (which the next run builds on), when
+    /// the crop grows, stays, or shrinks (a full run then).
+    #[test]
+    fn tracked_runs_match_full_runs_on_a_changing_map() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (gw, gh) = (90usize, 80usize);
+        for _ in 0..6 {
+            let mut map = vec![false; gw * gh];
+            let mut tracked = ThinScratch::default();
+            let mut full = ThinScratch::default();
+            let (mut c0, mut r0, mut c1, mut r1) = (40usize, 35usize, 50usize, 45usize);
+            for frame in 0..25 {
+                // Grow the crop now and then, shrink it rarely.
+                if rng.gen_bool(0.4) {
+                    c0 = c0.saturating_sub(rng.gen_range(0..6));
+                    r0 = r0.saturating_sub(rng.gen_range(0..6));
+                    c1 = (c1 + rng.gen_range(0..6)).min(gw - 1);
+                    r1 = (r1 + rng.gen_range(0..6)).min(gh - 1);
+                } else if rng.gen_bool(0.05) {
+                    c1 = (c1 - 1).max(c0);
+                }
+                let (w, h) = (c1 - c0 + 1, r1 - r0 + 1);
+                let mut crop = vec![false; w * h];
+                // A few small edits inside the crop, sometimes a big one.
+                let n = if rng.gen_bool(0.2) { 6 } else { 2 };
+                paint_rects(&mut crop, w, h, n, &mut rng);
+                for r in 0..h {
+                    for c in 0..w {
+                        let g = (r0 + r) * gw + c0 + c;
+                        map[g] = if rng.gen_bool(0.8) {
+                            map[g] || crop[r * w + c]
+                        } else {
+                            crop[r * w + c]
+                        };
+                    }
+                }
+                let mut got: Vec<bool> = (0..w * h)
+                    .map(|i| map[(r0 + i / w) * gw + c0 + i % w])
+                    .collect();
+                let mut want = got.clone();
+                let mut reference = got.clone();
+                thin_tracked(&mut got, w, h, (c0 as i32, r0 as i32), &mut tracked);
+                thin(&mut want, w, h, &mut full);
+                thin_by_full_passes(&mut reference, w, h);
+                assert_eq!(want, reference, "frame {frame}");
+                assert_eq!(got, want, "frame {frame}: {w} x {h}");
+                assert_eq!(tracked.trace, full.trace, "frame {frame}: trace");
+            }
         }
     }
 }

@@ -26,7 +26,7 @@ use cmar_msgs::Cell;
 
 use crate::bev::Bev;
 use crate::grid::{supercover, CellXY, GridGeometry, N8_CCW};
-use crate::thinning::{thin, ThinScratch};
+use crate::thinning::{thin_tracked, ThinScratch};
 
 /// Free cells within this distance (cells) of an obstacle are not skeleton candidates.
 pub const INFLATE_PX: f64 = 1.1;
@@ -124,6 +124,8 @@ pub struct GraphScratch {
     skel: Vec<bool>,
     thin: ThinScratch,
     vid: Vec<u32>,
+    /// The crop's [`row_gaps`], for the nodes' clearance.
+    gaps: Vec<u32>,
 }
 
 struct Chain {
@@ -175,7 +177,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
             out[c] = row[c] && left && right && up[c] && down[c];
         }
     }
-    thin(&mut s.skel, w, h, &mut s.thin);
+    thin_tracked(&mut s.skel, w, h, (crop.c0, crop.r0), &mut s.thin);
 
     // Skeleton pixels as vertices, numbered in row-major order.
     s.vid.clear();
@@ -420,6 +422,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     let best = (0..nn).max_by(|&a, &b| size[a].cmp(&size[b]).then(b.cmp(&a)));
     let mut graph = VoronoiGraph::default();
     if let Some(best) = best {
+        row_gaps(&s.free, w, &mut s.gaps);
         let mut new_id = vec![u32::MAX; nn];
         for i in 0..nn {
             if find(&mut comp, i) == best {
@@ -427,7 +430,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
                 graph.nodes.push(GraphVertex {
                     position: geom.centre_of(cells[i]),
                     cell: cells[i],
-                    clearance: clearance_sq(&s.free, w, h, crop_index[i])
+                    clearance: clearance_sq(&s.gaps, w, h, crop_index[i])
                         .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * res),
                 });
             }
@@ -445,40 +448,60 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     graph
 }
 
-/// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
-/// beyond the crop do not count, as in scipy's distance transform), `None` if there is
-/// none. Exact: square rings grow until none can hold a nearer cell.
-fn clearance_sq(free: &[bool], w: usize, h: usize, i: usize) -> Option<u32> {
-    if !free[i] {
-        return Some(0);
-    }
-    let (c, r) = ((i % w) as i64, (i / w) as i64);
-    let (w, h) = (w as i64, h as i64);
-    let reach = c.max(w - 1 - c).max(r).max(h - 1 - r);
-    let mut best: Option<i64> = None;
-    let visit = |x: i64, y: i64, best: &mut Option<i64>| {
-        if x >= 0 && y >= 0 && x < w && y < h && !free[(y * w + x) as usize] {
-            let d2 = (x - c).pow(2) + (y - r).pow(2);
-            if best.is_none_or(|b| d2 < b) {
-                *best = Some(d2);
+/// No non-free cell in the row.
+const NO_GAP: u32 = u32::MAX;
+
+/// Per crop cell, the distance (cells) along its row to the nearest non-free cell of that
+/// row (0 for a non-free cell), `NO_GAP` if the row has none.
+fn row_gaps(free: &[bool], w: usize, out: &mut Vec<u32>) {
+    out.clear();
+    out.resize(free.len(), NO_GAP);
+    for (row, gaps) in free.chunks(w).zip(out.chunks_mut(w)) {
+        let mut last: Option<usize> = None;
+        for (c, (&f, g)) in row.iter().zip(gaps.iter_mut()).enumerate() {
+            if !f {
+                last = Some(c);
+            }
+            if let Some(l) = last {
+                *g = (c - l) as u32;
             }
         }
-    };
-    for k in 1..=reach {
-        // Every cell on ring k is at least k away.
-        if best.is_some_and(|b| b <= k * k) {
-            break;
-        }
-        for x in c - k..=c + k {
-            visit(x, r - k, &mut best);
-            visit(x, r + k, &mut best);
-        }
-        for y in r - k + 1..r + k {
-            visit(c - k, y, &mut best);
-            visit(c + k, y, &mut best);
+        let mut next: Option<usize> = None;
+        for (c, (&f, g)) in row.iter().zip(gaps.iter_mut()).enumerate().rev() {
+            if !f {
+                next = Some(c);
+            }
+            if let Some(n) = next {
+                *g = (*g).min((n - c) as u32);
+            }
         }
     }
-    best.map(|b| b as u32)
+}
+
+/// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
+/// beyond the crop do not count, as in scipy's distance transform), `None` if there is
+/// none, from the [`row_gaps`] of the crop. Exact: the nearest cell of each row is at the
+/// row's gap, and rows are read outwards until one is farther than the best so far.
+fn clearance_sq(gaps: &[u32], w: usize, h: usize, i: usize) -> Option<u64> {
+    let (c, r) = (i % w, i / w);
+    let mut best: Option<u64> = None;
+    for dy in 0..h.max(1) {
+        let dy2 = (dy * dy) as u64;
+        if best.is_some_and(|b| b <= dy2) || (dy > r && r + dy >= h) {
+            break;
+        }
+        let rows = [r.checked_sub(dy), (dy > 0 && r + dy < h).then_some(r + dy)];
+        for row in rows.into_iter().flatten() {
+            let g = gaps[row * w + c];
+            if g != NO_GAP {
+                let d2 = dy2 + (g as u64).pow(2);
+                if best.is_none_or(|b| d2 < b) {
+                    best = Some(d2);
+                }
+            }
+        }
+    }
+    best
 }
 
 /// Pushes the chain indices after `a` up to `b` (included), splitting at midpoints while
@@ -512,21 +535,27 @@ mod tests {
     #[test]
     fn clearance_matches_brute_force_on_a_scattered_grid() {
         let (w, h) = (23usize, 17usize);
-        // A deterministic scatter of non-free cells.
-        let free: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % 37 != 0).collect();
-        for i in 0..w * h {
-            let (c, r) = ((i % w) as i64, (i / w) as i64);
-            let brute = (0..w * h)
-                .filter(|&j| !free[j])
-                .map(|j| ((j % w) as i64 - c).pow(2) + ((j / w) as i64 - r).pow(2))
-                .min()
-                .map(|d| d as u32);
-            assert_eq!(clearance_sq(&free, w, h, i), brute, "cell ({c}, {r})");
+        // Deterministic scatters of non-free cells, dense and sparse (far nearest cells).
+        for period in [37, 211] {
+            let free: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % period != 0).collect();
+            let mut gaps = Vec::new();
+            row_gaps(&free, w, &mut gaps);
+            for i in 0..w * h {
+                let (c, r) = ((i % w) as i64, (i / w) as i64);
+                let brute = (0..w * h)
+                    .filter(|&j| !free[j])
+                    .map(|j| ((j % w) as i64 - c).pow(2) + ((j / w) as i64 - r).pow(2))
+                    .min()
+                    .map(|d| d as u64);
+                assert_eq!(clearance_sq(&gaps, w, h, i), brute, "cell ({c}, {r})");
+            }
         }
     }
 
     #[test]
     fn clearance_of_an_all_free_crop_is_none() {
-        assert_eq!(clearance_sq(&[true; 6], 3, 2, 4), None);
+        let mut gaps = Vec::new();
+        row_gaps(&[true; 6], 3, &mut gaps);
+        assert_eq!(clearance_sq(&gaps, 3, 2, 4), None);
     }
 }
