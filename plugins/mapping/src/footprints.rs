@@ -113,55 +113,21 @@ impl Footprints {
             return Self::default();
         };
         let pw = regions.pw;
-        // The regions' copy of the map, each cell's code marked `SEEN` once labelled: one
-        // byte read per neighbour, the inner loop's whole cost.
-        let mut code = regions.code;
-        let mut room = vec![UNLABELLED; code.len()];
-        // A Vec read from `head` is the FIFO.
-        let mut queue: Vec<u32> = Vec::with_capacity(code.len() / 2);
-        for (k, node) in graph.nodes.iter().enumerate() {
-            let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
-            let i = (r as usize + 1) * pw + c as usize + 1;
-            if let Some(rm) = seg.room_of[k] {
-                if code[i] & SEEN == 0 {
-                    code[i] |= SEEN;
-                    room[i] = rm;
-                    queue.push(i as u32);
-                }
-            }
-        }
-        // (dc, dr) = (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1).
-        let p = pw as isize;
-        let around = [1, -1, p, -p, p + 1, p - 1, 1 - p, -1 - p];
-        let mut head = 0;
-        while head < queue.len() {
-            let i = queue[head] as usize;
-            head += 1;
-            for o in around {
-                let j = (i as isize + o) as usize;
-                let c = code[j];
-                if c != FREE && c != OCCUPIED {
-                    continue;
-                }
-                code[j] = c | SEEN;
-                room[j] = room[i];
-                // Occupied cells are labelled but do not pass the label on: a wall
-                // belongs to the room that reached it first, not to both sides.
-                if c == FREE {
-                    queue.push(j as u32);
-                }
-            }
-        }
-        let rooms = regions
-            .border
+        let seeds = graph
+            .nodes
             .iter()
-            .map(|border| {
-                let mut r: Vec<u32> = border.iter().map(|&j| room[j as usize]).collect();
-                r.sort_unstable();
-                r.dedup();
-                r
-            })
-            .collect();
+            .zip(&seg.room_of)
+            .filter_map(|(node, room)| {
+                let (c, r) = (node.cell.0 - crop.c0, node.cell.1 - crop.r0);
+                Some(((r as usize + 1) * pw + c as usize + 1, (*room)?))
+            });
+        // The regions' copy of the map is the flood's to mark.
+        let mut code = regions.code;
+        let rooms = if seg.rooms < u16::MAX as usize {
+            border_rooms::<u16>(&mut code, pw, seeds, &regions.border)
+        } else {
+            border_rooms::<u32>(&mut code, pw, seeds, &regions.border)
+        };
         Self {
             crop: Some(crop),
             pw,
@@ -186,5 +152,120 @@ impl Footprints {
         }
         let k = id as usize;
         self.rim[k] || self.rooms[k].iter().any(|&rm| Some(rm) != room)
+    }
+}
+
+/// A cell's room in the flood: as narrow as the room count allows, since the flood's
+/// time is memory traffic (a 16-bit label made it about a seventh faster).
+trait Label: Copy {
+    const NONE: Self;
+    fn of(room: u32) -> Self;
+    fn room(self) -> u32;
+}
+
+impl Label for u16 {
+    const NONE: Self = u16::MAX;
+    fn of(room: u32) -> Self {
+        room as u16
+    }
+    fn room(self) -> u32 {
+        if self == Self::NONE {
+            UNLABELLED
+        } else {
+            self as u32
+        }
+    }
+}
+
+impl Label for u32 {
+    const NONE: Self = UNLABELLED;
+    fn of(room: u32) -> Self {
+        room
+    }
+    fn room(self) -> u32 {
+        self
+    }
+}
+
+/// Gives every explored cell of the padded `code` the room of its nearest seed
+/// (breadth-first from the seeds in order, 8-connected through free cells), then each
+/// border the rooms of its cells, sorted (`UNLABELLED` for a cell no room reached).
+/// `code` gets every labelled cell marked `SEEN`: one byte read per neighbour.
+fn border_rooms<L: Label>(
+    code: &mut [u8],
+    pw: usize,
+    seeds: impl Iterator<Item = (usize, u32)>,
+    borders: &[Vec<u32>],
+) -> Vec<Vec<u32>> {
+    let mut room = vec![L::NONE; code.len()];
+    // A Vec read from `head` is the FIFO.
+    let mut queue: Vec<u32> = Vec::with_capacity(code.len() / 2);
+    for (i, rm) in seeds {
+        if code[i] & SEEN == 0 {
+            code[i] |= SEEN;
+            room[i] = L::of(rm);
+            queue.push(i as u32);
+        }
+    }
+    // (dc, dr) = (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1).
+    let p = pw as isize;
+    let around = [1, -1, p, -p, p + 1, p - 1, 1 - p, -1 - p];
+    let mut head = 0;
+    while head < queue.len() {
+        let i = queue[head] as usize;
+        head += 1;
+        for o in around {
+            let j = (i as isize + o) as usize;
+            let c = code[j];
+            if c != FREE && c != OCCUPIED {
+                continue;
+            }
+            code[j] = c | SEEN;
+            room[j] = room[i];
+            // Occupied cells are labelled but do not pass the label on: a wall belongs to
+            // the room that reached it first, not to both sides.
+            if c == FREE {
+                queue.push(j as u32);
+            }
+        }
+    }
+    borders
+        .iter()
+        .map(|border| {
+            let mut r: Vec<u32> = border.iter().map(|&j| room[j as usize].room()).collect();
+            r.sort_unstable();
+            r.dedup();
+            r
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two rooms in a padded 6 × 3 strip (one seed each end), a wall cell in the middle
+    /// row, an unexplored hole: both label widths give the same rooms.
+    #[test]
+    fn both_label_widths_flood_alike() {
+        let (pw, ph) = (8usize, 5usize);
+        let mut code = vec![OUTSIDE; pw * ph];
+        for r in 1..4 {
+            for c in 1..7 {
+                code[r * pw + c] = FREE;
+            }
+        }
+        code[2 * pw + 4] = OCCUPIED;
+        code[pw + 3] = UNEXPLORED;
+        let seeds = [(2 * pw + 1, 0u32), (2 * pw + 6, 7)];
+        let borders = vec![
+            vec![(pw + 2) as u32, (pw + 4) as u32],
+            vec![(2 * pw + 4) as u32],
+        ];
+        let narrow = border_rooms::<u16>(&mut code.clone(), pw, seeds.into_iter(), &borders);
+        let wide = border_rooms::<u32>(&mut code, pw, seeds.into_iter(), &borders);
+        assert_eq!(narrow, wide);
+        // The wall is two steps from the right seed, three from the left one.
+        assert_eq!(narrow, vec![vec![0, 7], vec![7]]);
     }
 }

@@ -51,13 +51,20 @@ impl Topology {
             || build(bev, scratch),
             || Regions::flood(bev, Crop::of(bev)),
         );
-        let segmentation = match mode {
-            RoomSegmentation::Doors => by_doors(&graph, doors),
-            RoomSegmentation::Constriction => by_constriction(&graph),
-        };
+        // The object nodes need only the graph: found while the rooms and their
+        // footprints are.
+        let ((segmentation, footprints), object_nodes) = rayon::join(
+            || {
+                let segmentation = match mode {
+                    RoomSegmentation::Doors => by_doors(&graph, doors),
+                    RoomSegmentation::Constriction => by_constriction(&graph),
+                };
+                let footprints = Footprints::build(regions, &graph, &segmentation);
+                (segmentation, footprints)
+            },
+            || assign_objects(&graph, objects),
+        );
         let room_centres = centres(&graph, &segmentation);
-        let object_nodes = assign_objects(&graph, objects);
-        let footprints = Footprints::build(regions, &graph, &segmentation);
         Self {
             graph,
             segmentation,
