@@ -105,9 +105,8 @@ pub struct Footprints {
 }
 
 impl Footprints {
-    /// Gives every explored cell the room of its nearest node (breadth-first from the
-    /// nodes in id order, 8-connected through free cells), then each region the rooms of
-    /// its border.
+    /// The regions with the rooms of their borders (`border_rooms`), flooded from the
+    /// nodes of `graph` that `seg` puts in a room, in id order.
     pub fn build(regions: Regions, graph: &VoronoiGraph, seg: &Segmentation) -> Self {
         let Some(crop) = regions.crop else {
             return Self::default();

@@ -147,10 +147,10 @@ fn thin_recording(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     for p in 0..len {
         if s.img[p] == 1 {
             s.trace[p] = KEPT;
-        }
-        if s.img[p] == 1 && s.code[p] != 255 {
-            s.mark[p] = true;
-            s.cand.push(p as u32);
+            if s.code[p] != 255 {
+                s.mark[p] = true;
+                s.cand.push(p as u32);
+            }
         }
     }
     let mut step = 0u32;

@@ -485,9 +485,9 @@ fn row_gaps(free: &[bool], w: usize, out: &mut Vec<u32>) {
 fn clearance_sq(gaps: &[u32], w: usize, h: usize, i: usize) -> Option<u64> {
     let (c, r) = (i % w, i / w);
     let mut best: Option<u64> = None;
-    for dy in 0..h.max(1) {
+    for dy in 0..=r.max(h - 1 - r) {
         let dy2 = (dy * dy) as u64;
-        if best.is_some_and(|b| b <= dy2) || (dy > r && r + dy >= h) {
+        if best.is_some_and(|b| b <= dy2) {
             break;
         }
         let rows = [r.checked_sub(dy), (dy > 0 && r + dy < h).then_some(r + dy)];
