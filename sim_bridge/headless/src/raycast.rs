@@ -5,6 +5,7 @@
 //! a tree and costs no allocation per ray.
 
 use nalgebra::{Point3, Vector3};
+#[cfg(test)]
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Cuboid;
 
@@ -26,6 +27,37 @@ struct Part {
     sin: f32,
     shape: Cuboid,
     instance: u32,
+}
+
+impl Part {
+    /// A ray in the part's frame: a yaw-only rotation keeps lengths, so times carry over.
+    #[inline]
+    fn to_local(&self, o: &Point3<f32>, d: &Vector3<f32>) -> (Point3<f32>, Vector3<f32>) {
+        let (c, s) = (self.cos, self.sin);
+        let (rx, ry, rz) = (
+            o.x - self.centre.x,
+            o.y - self.centre.y,
+            o.z - self.centre.z,
+        );
+        (
+            Point3::new(c * rx + s * ry, -s * rx + c * ry, rz),
+            Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z),
+        )
+    }
+}
+
+/// One axis of parry's slab test: narrows `[tmin, tmax]` to the slab `[lo, hi]` of a
+/// ray starting at `o` with `1 / direction` `inv`; `None` once it is empty.
+#[inline]
+fn slab(tmin: &mut f32, tmax: &mut f32, lo: f32, hi: f32, o: f32, inv: f32) -> Option<()> {
+    let mut near = (lo - o) * inv;
+    let mut far = (hi - o) * inv;
+    if near > far {
+        std::mem::swap(&mut near, &mut far);
+    }
+    *tmin = tmin.max(near);
+    *tmax = tmax.min(far);
+    (*tmin <= *tmax).then_some(())
 }
 
 pub struct BoxGrid {
@@ -111,14 +143,53 @@ impl BoxGrid {
         self.parts.is_empty()
     }
 
-    fn hit_part(&self, k: usize, o: &Point3<f32>, d: &Vector3<f32>, max: f32) -> Option<f32> {
+    /// parry's ray cast against the part's cuboid (solid), by parry's own formula.
+    #[cfg(test)]
+    fn hit_part_parry(&self, k: usize, o: &Point3<f32>, d: &Vector3<f32>, max: f32) -> Option<f32> {
         let p = &self.parts[k];
-        // Into the box's frame: a yaw-only rotation keeps lengths, so the toi carries over.
-        let (c, s) = (p.cos, p.sin);
-        let (rx, ry, rz) = (o.x - p.centre.x, o.y - p.centre.y, o.z - p.centre.z);
-        let lo = Point3::new(c * rx + s * ry, -s * rx + c * ry, rz);
-        let ld = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
+        let (lo, ld) = p.to_local(o, d);
         p.shape.cast_local_ray(&Ray::new(lo, ld), max, true)
+    }
+
+    /// The same slab test as [`Cuboid::cast_local_ray`] (solid): each axis's near and far
+    /// times computed by the same float operations, so the same result to the bit. It is
+    /// written out because a ray meets many parts: `1 / d.z` is shared by all of them
+    /// (a yaw keeps the z axis), and z goes first, which rejects most parts (the floor
+    /// and tabletops below the ray, shelves above it) before the rotation is computed.
+    /// The slabs' order does not matter: the entry time is the largest near time, the
+    /// exit the smallest far time, and once entry passes exit it stays past.
+    #[inline]
+    fn hit_part(
+        &self,
+        k: usize,
+        o: &Point3<f32>,
+        d: &Vector3<f32>,
+        inv_dz: f32,
+        max: f32,
+    ) -> Option<f32> {
+        let p = &self.parts[k];
+        let half = p.shape.half_extents;
+        let mut tmin = 0f32;
+        let mut tmax = max;
+        let rz = o.z - p.centre.z;
+        if d.z == 0.0 {
+            if rz < -half.z || rz > half.z {
+                return None;
+            }
+        } else {
+            slab(&mut tmin, &mut tmax, -half.z, half.z, rz, inv_dz)?;
+        }
+        let (lo, ld) = p.to_local(o, d);
+        for i in 0..2 {
+            if ld[i] == 0.0 {
+                if lo[i] < -half[i] || lo[i] > half[i] {
+                    return None;
+                }
+            } else {
+                slab(&mut tmin, &mut tmax, -half[i], half[i], lo[i], 1.0 / ld[i])?;
+            }
+        }
+        Some(tmin)
     }
 
     /// Nearest hit before `max` along `o + t d`: `(t, instance)`. `seen` is scratch space
@@ -179,6 +250,7 @@ impl BoxGrid {
         } else {
             f32::INFINITY
         };
+        let inv_dz = 1.0 / d.z;
         let mut best: Option<(f32, u32)> = None;
         let mut best_t = max;
         loop {
@@ -190,7 +262,7 @@ impl BoxGrid {
                     continue;
                 }
                 seen[k] = stamp;
-                if let Some(t) = self.hit_part(k, &o, &d, best_t) {
+                if let Some(t) = self.hit_part(k, &o, &d, inv_dz, best_t) {
                     if t < best_t {
                         best_t = t;
                         best = Some((t, self.parts[k].instance));
@@ -263,7 +335,7 @@ mod tests {
             let got = grid.cast(o, d, 6.0, &mut scratch, k);
             let brute = (0..grid.len())
                 .filter_map(|p| {
-                    grid.hit_part(p, &o, &d, 6.0)
+                    grid.hit_part_parry(p, &o, &d, 6.0)
                         .map(|t| (t, grid.parts[p].instance))
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0));
@@ -273,5 +345,68 @@ mod tests {
                 other => panic!("ray {k}: {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn the_written_out_slab_test_is_parrys_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let boxes: Vec<BoxPart> = (0..40)
+            .map(|i| BoxPart {
+                centre: [
+                    rng.gen_range(0.0..4.0),
+                    rng.gen_range(0.0..4.0),
+                    rng.gen_range(0.0..2.0),
+                ],
+                // Axis-aligned boxes too, as most furniture is.
+                yaw: if i % 3 == 0 {
+                    0.0
+                } else {
+                    rng.gen_range(-3.0..3.0)
+                },
+                half: [
+                    rng.gen_range(0.05..1.0),
+                    rng.gen_range(0.02..1.0),
+                    rng.gen_range(0.05..1.0),
+                ],
+                instance: i + 1,
+            })
+            .collect();
+        let grid = BoxGrid::new(&boxes);
+        let mut hits = 0;
+        for k in 0..4000 {
+            let o = Point3::new(
+                rng.gen_range(-1.0..5.0),
+                rng.gen_range(-1.0..5.0),
+                rng.gen_range(0.0..2.0),
+            );
+            let mut d = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            // Directions along the axes and in the horizontal plane: the zero branches.
+            match k % 5 {
+                0 => d.z = 0.0,
+                1 => d.x = 0.0,
+                2 => (d.x, d.y) = (0.0, 0.0),
+                _ => {}
+            }
+            if d.norm() < 1e-3 {
+                continue;
+            }
+            let d = d.normalize();
+            let max = rng.gen_range(0.5..8.0);
+            for p in 0..grid.len() {
+                let ours = grid.hit_part(p, &o, &d, 1.0 / d.z, max);
+                let parry = grid.hit_part_parry(p, &o, &d, max);
+                hits += ours.is_some() as usize;
+                assert_eq!(
+                    ours.map(f32::to_bits),
+                    parry.map(f32::to_bits),
+                    "ray {k} part {p}"
+                );
+            }
+        }
+        assert!(hits > 1000, "enough rays hit: {hits}");
     }
 }
