@@ -1,6 +1,6 @@
 //! Grid A* over the BEV map (8-connected, octile heuristic) and line-of-sight pruning of
 //! its result. The search is the `pathfinding` crate's `astar` step for step — same heap
-//! order, same tie-breaking, so the same paths — on flat per-cell arrays reused between
+//! order, same tie-breaking, so the same paths — on a flat per-cell array reused between
 //! searches instead of a hash map per search, which made path queries most of an
 //! episode's cost. Costs follow MoMa-LLM: a free cell
 //! costs 1 per cell of step length, an unexplored cell 501, an inflated obstacle is
@@ -12,7 +12,7 @@ use std::collections::BinaryHeap;
 use cmar_msgs::Cell;
 
 use crate::bev::Bev;
-use crate::grid::{bresenham, supercover, Marks};
+use crate::grid::{bresenham, supercover, CellXY};
 
 /// How a cell may be crossed, cheapest first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -62,21 +62,33 @@ fn cost_of(t: Traversal) -> Option<u64> {
     }
 }
 
-/// Reusable buffers of the search: cost so far and parent of every cell, valid where
-/// the cell is marked in this search.
+/// Reusable buffers of the search: per cell, in one record so that a neighbour costs one
+/// cache line, the pass that last reached it and its cost so far and parent in that pass.
 #[derive(Debug, Clone, Default)]
 pub struct AstarScratch {
-    cost: Vec<u64>,
-    parent: Vec<u32>,
-    reached: Marks,
+    cells: Vec<Reached>,
+    pass: u32,
     heap: BinaryHeap<Open>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Reached {
+    pass: u32,
+    parent: u32,
+    cost: u64,
 }
 
 impl AstarScratch {
     fn reset(&mut self, n: usize) {
-        if self.reached.reset(n) {
-            self.cost = vec![0; n];
-            self.parent = vec![0; n];
+        if self.cells.len() != n {
+            self.cells = vec![Reached::default(); n];
+            self.pass = 0;
+        }
+        self.pass = self.pass.wrapping_add(1);
+        if self.pass == 0 {
+            // Wrapped after 4 billion searches: clear once rather than misread old passes.
+            self.cells.fill(Reached::default());
+            self.pass = 1;
         }
         self.heap.clear();
     }
@@ -117,13 +129,11 @@ impl Ord for Open {
 /// The cheapest 8-connected cell path from `start` to `goal` (indices, both included),
 /// `None` when the goal cannot be reached. Entering a cell costs its cost times the step.
 pub fn search(bev: &Bev, start: usize, goal: usize, s: &mut AstarScratch) -> Option<Vec<usize>> {
-    let geom = *bev.geometry();
-    let (gc, gr) = geom.cell_at(goal);
+    let (gc, gr) = bev.geometry().cell_at(goal);
     search_with(
         bev,
         start,
-        |i| {
-            let (c, r) = geom.cell_at(i);
+        |_, (c, r)| {
             let (dx, dy) = (
                 (c - gc).unsigned_abs() as u64,
                 (r - gr).unsigned_abs() as u64,
@@ -135,20 +145,24 @@ pub fn search(bev: &Bev, start: usize, goal: usize, s: &mut AstarScratch) -> Opt
     )
 }
 
-/// A* to the first cell that satisfies `success`, guided by `heuristic` (in cost units:
-/// it must not exceed the true remaining cost, see [`metres_to_cost`]).
+/// A* to the first cell that satisfies `success`, guided by `heuristic` (of a cell's
+/// index and column and row, in cost units: it must not exceed the true remaining cost,
+/// see [`metres_to_cost`]).
 pub fn search_with(
     bev: &Bev,
     start: usize,
-    mut heuristic: impl FnMut(usize) -> u64,
+    mut heuristic: impl FnMut(usize, CellXY) -> u64,
     mut success: impl FnMut(usize) -> bool,
     s: &mut AstarScratch,
 ) -> Option<Vec<usize>> {
     let geom = *bev.geometry();
     s.reset(geom.len());
-    s.reached.mark(start);
-    s.cost[start] = 0;
-    s.parent[start] = u32::MAX;
+    let pass = s.pass;
+    s.cells[start] = Reached {
+        pass,
+        parent: u32::MAX,
+        cost: 0,
+    };
     s.heap.push(Open {
         estimate: 0,
         cost: 0,
@@ -158,35 +172,39 @@ pub fn search_with(
         let i = cell as usize;
         if success(i) {
             let mut path = vec![i];
-            let mut at = s.parent[i];
+            let mut at = s.cells[i].parent;
             while at != u32::MAX {
                 path.push(at as usize);
-                at = s.parent[at as usize];
+                at = s.cells[at as usize].parent;
             }
             path.reverse();
             return Some(path);
         }
         // A cell is pushed again when a cheaper way to it is found: skip the stale ones.
-        if cost > s.cost[i] {
+        if cost > s.cells[i].cost {
             continue;
         }
         let (c, r) = geom.cell_at(i);
         for (dx, dy, step) in NEIGHBOURS {
-            let Some(j) = geom.index_checked((c + dx, r + dy)) else {
+            let xy = (c + dx, r + dy);
+            let Some(j) = geom.index_checked(xy) else {
                 continue;
             };
             let Some(unit) = cost_of(traversal(bev, j)) else {
                 continue;
             };
             let new_cost = cost + unit * step;
-            if s.reached.is_marked(j) && s.cost[j] <= new_cost {
+            let seen = &mut s.cells[j];
+            if seen.pass == pass && seen.cost <= new_cost {
                 continue;
             }
-            s.reached.mark(j);
-            s.cost[j] = new_cost;
-            s.parent[j] = cell;
+            *seen = Reached {
+                pass,
+                parent: cell,
+                cost: new_cost,
+            };
             s.heap.push(Open {
-                estimate: new_cost + heuristic(j),
+                estimate: new_cost + heuristic(j, xy),
                 cost: new_cost,
                 cell: j as u32,
             });

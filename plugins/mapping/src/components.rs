@@ -42,7 +42,12 @@ impl Components {
     /// The component of cell `i` (0: forbidden), after [`Components::update`].
     #[inline]
     pub fn of(&self, bev: &Bev, i: usize) -> u32 {
-        let (c, r) = bev.geometry().cell_at(i);
+        self.at(bev.geometry().cell_at(i))
+    }
+
+    /// The component of the cell at column `c`, row `r` of the grid (0: forbidden).
+    #[inline]
+    pub fn at(&self, (c, r): (i32, i32)) -> u32 {
         let [c0, r0, c1, r1] = self.region;
         if c >= c0 && c <= c1 && r >= r0 && r <= r1 {
             self.labels[self.padded((c, r))]

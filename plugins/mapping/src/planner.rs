@@ -94,8 +94,9 @@ impl Planner {
         let geom = bev.geometry();
         let (c, r) = geom.cell_of(p);
         self.snap.iter().find_map(|&(dx, dy)| {
-            let i = geom.index_checked((c + dx, r + dy))?;
-            let l = self.components.of(bev, i);
+            let xy = (c + dx, r + dy);
+            let i = geom.index_checked(xy)?;
+            let l = self.components.at(xy);
             (l != 0 && want.is_none_or(|w| w == l)).then_some((i, (dx, dy) != (0, 0)))
         })
     }
@@ -123,10 +124,10 @@ impl Planner {
         let mut best: Option<(bool, Traversal, f64)> = None;
         for r in r0..=r1 {
             for c in c0..=c1 {
-                let i = geom.index((c, r));
-                if self.components.of(bev, i) != want {
+                if self.components.at((c, r)) != want {
                     continue;
                 }
+                let i = geom.index((c, r));
                 let d = rect_distance(geom.centre_of((c, r)), min, max);
                 let beyond = d > reach || !reaches_past_walls(bev, i, min, max);
                 let key = (beyond, traversal(bev, i), d);
@@ -188,16 +189,17 @@ impl Planner {
             within = within.min((reach - ARRIVAL_MARGIN_M).max(nearest));
         }
         let geom = *bev.geometry();
-        let dist = |i: usize| rect_distance(geom.centre_of(geom.cell_at(i)), min, max);
+        let dist = |xy: CellXY| rect_distance(geom.centre_of(xy), min, max);
         let components = &self.components;
         let cells = search_with(
             bev,
             start,
-            |i| metres_to_cost(dist(i) - within, geom.resolution),
+            |_, xy| metres_to_cost(dist(xy) - within, geom.resolution),
             |i| {
+                let xy = geom.cell_at(i);
                 traversal(bev, i) == class
-                    && dist(i) <= within
-                    && components.of(bev, i) == want
+                    && dist(xy) <= within
+                    && components.at(xy) == want
                     && (beyond || reaches_past_walls(bev, i, min, max))
             },
             &mut self.astar,
