@@ -95,17 +95,28 @@ impl AstarScratch {
 }
 
 /// An open-list entry, ordered as `pathfinding`'s `SmallestCostHolder`: least estimate
-/// first, then the larger cost so far; the cell does not take part.
+/// first, then the larger cost so far; the cell does not take part. It keeps the
+/// heuristic's share of the estimate instead of the cost (cost = estimate − heuristic),
+/// so that it fits in 16 bytes rather than 24: the heap moves entries on every push and
+/// pop. For equal estimates the larger cost is the smaller heuristic, so the order is
+/// the same. A heuristic is a few thousand per cell of distance: `u32` holds it for any
+/// grid that fits in memory, and a larger one is capped.
 #[derive(Debug, Clone, Copy)]
 struct Open {
     estimate: u64,
-    cost: u64,
+    heuristic: u32,
     cell: u32,
+}
+
+impl Open {
+    fn cost(&self) -> u64 {
+        self.estimate - self.heuristic as u64
+    }
 }
 
 impl PartialEq for Open {
     fn eq(&self, other: &Self) -> bool {
-        self.estimate == other.estimate && self.cost == other.cost
+        self.estimate == other.estimate && self.heuristic == other.heuristic
     }
 }
 
@@ -122,7 +133,7 @@ impl Ord for Open {
         other
             .estimate
             .cmp(&self.estimate)
-            .then(self.cost.cmp(&other.cost))
+            .then(other.heuristic.cmp(&self.heuristic))
     }
 }
 
@@ -165,10 +176,11 @@ pub fn search_with(
     };
     s.heap.push(Open {
         estimate: 0,
-        cost: 0,
+        heuristic: 0,
         cell: start as u32,
     });
-    while let Some(Open { cost, cell, .. }) = s.heap.pop() {
+    while let Some(open) = s.heap.pop() {
+        let (cost, cell) = (open.cost(), open.cell);
         let i = cell as usize;
         if success(i) {
             let mut path = vec![i];
@@ -203,9 +215,11 @@ pub fn search_with(
                 parent: cell,
                 cost: new_cost,
             };
+            // Capped, so that it fits (see `Open`): a lower one is still a lower bound.
+            let h = heuristic(j, xy).min(u32::MAX as u64);
             s.heap.push(Open {
-                estimate: new_cost + heuristic(j, xy),
-                cost: new_cost,
+                estimate: new_cost + h,
+                heuristic: h as u32,
                 cell: j as u32,
             });
         }

@@ -75,6 +75,9 @@ pub struct Bev {
     bounds: Option<[i32; 4]>,
     /// Bumped on every cell change: caches derived from the map compare it.
     revision: u64,
+    /// Bumped when a cell joins the wall layer without a cell change (an occupied cell
+    /// seen to be wall): path replies depend on the wall layer, the graph does not.
+    wall_revision: u64,
 }
 
 /// Quantises a height to centimetres for the span layer. (A float-to-int cast rather than
@@ -100,6 +103,7 @@ impl Bev {
             explored: 0,
             bounds: None,
             revision: 0,
+            wall_revision: 0,
         }
     }
 
@@ -113,6 +117,11 @@ impl Bev {
 
     pub fn revision(&self) -> u64 {
         self.revision
+    }
+
+    /// The map revision and the wall layer's: what a path reply depends on.
+    pub fn path_revision(&self) -> (u64, u64) {
+        (self.revision, self.wall_revision)
     }
 
     #[inline]
@@ -187,6 +196,7 @@ impl Bev {
         match self.geom.index_checked(xy) {
             Some(i) => {
                 let was = std::mem::replace(&mut self.walls[i], true);
+                self.wall_revision += !was as u64;
                 changed || !was
             }
             None => false,
@@ -423,8 +433,9 @@ impl Bev {
                 old
             };
             changed += self.write(i, new) as u32;
-            if e.flags & WALL_HIT != 0 && new == Cell::Occupied {
+            if e.flags & WALL_HIT != 0 && new == Cell::Occupied && !self.walls[i] {
                 self.walls[i] = true;
+                self.wall_revision += 1;
             }
         }
         // Hand the buffer back so the next frame does not allocate.

@@ -65,12 +65,21 @@ pub enum Goal {
     },
 }
 
+/// At most this many replies are kept per map state.
+const MEMO_LEN: usize = 64;
+
 #[derive(Debug, Clone)]
 pub struct Planner {
     components: Components,
     astar: AstarScratch,
     /// Cell offsets within `SNAP_RADIUS_M`, nearest first (ties by row then column).
     snap: Vec<CellXY>,
+    /// Replies on the map state `memo_revision` ([`Bev::path_revision`]), by question
+    /// ([`Planner::question`]): a reply depends only on the map, the start and the goal,
+    /// and planners ask the same one again within a map state (ranking candidates, then
+    /// driving to the chosen one).
+    memo: Vec<([u64; 8], PathReply)>,
+    memo_revision: Option<(u64, u64)>,
 }
 
 impl Planner {
@@ -85,6 +94,26 @@ impl Planner {
             components: Components::default(),
             astar: AstarScratch::default(),
             snap,
+            memo: Vec::new(),
+            memo_revision: None,
+        }
+    }
+
+    /// A query as exact bits: start, then the goal's kind and numbers.
+    fn question(from: [f64; 2], goal: &Goal) -> [u64; 8] {
+        let [x, y] = from.map(f64::to_bits);
+        match *goal {
+            Goal::Point([gx, gy]) => [x, y, 0, gx.to_bits(), gy.to_bits(), 0, 0, 0],
+            Goal::Footprint { min, max, reach } => [
+                x,
+                y,
+                1,
+                min[0].to_bits(),
+                min[1].to_bits(),
+                max[0].to_bits(),
+                max[1].to_bits(),
+                reach.to_bits(),
+            ],
         }
     }
 
@@ -147,6 +176,23 @@ impl Planner {
 
     /// Plans from `from` to `goal` on the current map. No path is `length: None`.
     pub fn plan(&mut self, bev: &Bev, from: [f64; 2], goal: &Goal) -> PathReply {
+        if self.memo_revision != Some(bev.path_revision()) {
+            self.memo_revision = Some(bev.path_revision());
+            self.memo.clear();
+        }
+        let question = Self::question(from, goal);
+        if let Some((_, reply)) = self.memo.iter().find(|(q, _)| *q == question) {
+            return reply.clone();
+        }
+        let reply = self.solve(bev, from, goal);
+        if self.memo.len() == MEMO_LEN {
+            self.memo.remove(0);
+        }
+        self.memo.push((question, reply.clone()));
+        reply
+    }
+
+    fn solve(&mut self, bev: &Bev, from: [f64; 2], goal: &Goal) -> PathReply {
         let none = PathReply::none();
         self.components.update(bev);
         let Some((start, start_moved)) = self.snap(bev, from, None) else {

@@ -317,3 +317,38 @@ fn known_free_space_is_preferred_to_the_unknown() {
         });
     }
 }
+
+/// The planner remembers replies within a map state: a remembered reply must be the one
+/// a fresh planner gives, also after a change to the wall layer alone (occupied cells
+/// seen to be wall), which changes what an arm reaches but no cell.
+#[test]
+fn a_remembered_reply_is_a_fresh_planners_reply() {
+    let mut bev = free_bev();
+    let res = bev.geometry().resolution;
+    // A desk in a block of furniture, within reach only across a thin wall (with an
+    // opening far off); the wall is first only occupied.
+    let in_wall = |p: [f64; 2]| (3.5..=3.55).contains(&p[0]) && !(3.0..=4.0).contains(&p[1]);
+    let g = *bev.geometry();
+    for r in 0..g.height as i32 {
+        for c in 0..g.width as i32 {
+            if in_wall(g.centre_of((c, r))) {
+                bev.set((c, r), Cell::Occupied);
+            }
+        }
+    }
+    paint(&mut bev, [3.6, -1.5], [5.3, 1.5], Cell::Occupied);
+    let goal = Goal::Footprint {
+        min: [3.6, -0.5],
+        max: [4.3, 0.5],
+        reach: 0.8,
+    };
+    let mut planner = Planner::new(res);
+    let across = planner.plan(&bev, [0.0, 0.0], &goal);
+    assert!(across.reaches, "{across:?}");
+    assert_eq!(across, Planner::new(res).plan(&bev, [0.0, 0.0], &goal));
+    assert_eq!(across, planner.plan(&bev, [0.0, 0.0], &goal));
+    paint_walls(&mut bev, in_wall);
+    let walled = planner.plan(&bev, [0.0, 0.0], &goal);
+    assert!(!walled.reaches, "{walled:?}");
+    assert_eq!(walled, Planner::new(res).plan(&bev, [0.0, 0.0], &goal));
+}
