@@ -62,35 +62,37 @@ fn cost_of(t: Traversal) -> Option<u64> {
     }
 }
 
-/// Reusable buffers of the search: per cell, in one record so that a neighbour costs one
-/// cache line, the pass that last reached it and its cost so far and parent in that pass.
+/// Reusable buffers of the search. The search is bound by memory traffic on these, so
+/// they are as small as they can be: a byte per cell says whether this pass reached it,
+/// and only for cells it did is the other array read, a `u64` per cell holding the cost
+/// so far and the step that reached the cell (its index in `NEIGHBOURS`, 3 bits; costs
+/// stay far below 2^61).
 #[derive(Debug, Clone, Default)]
 pub struct AstarScratch {
-    cells: Vec<Reached>,
-    pass: u32,
+    stamp: Vec<u8>,
+    pass: u8,
+    reached: Vec<u64>,
     heap: BinaryHeap<Open>,
-}
-
-#[derive(Debug, Clone, Copy, Default)]
-struct Reached {
-    pass: u32,
-    parent: u32,
-    cost: u64,
 }
 
 impl AstarScratch {
     fn reset(&mut self, n: usize) {
-        if self.cells.len() != n {
-            self.cells = vec![Reached::default(); n];
+        if self.stamp.len() != n {
+            self.stamp = vec![0; n];
+            self.reached = vec![0; n];
             self.pass = 0;
         }
         self.pass = self.pass.wrapping_add(1);
         if self.pass == 0 {
-            // Wrapped after 4 billion searches: clear once rather than misread old passes.
-            self.cells.fill(Reached::default());
+            // Wrapped after 255 searches: clear the stamps rather than misread old ones.
+            self.stamp.fill(0);
             self.pass = 1;
         }
         self.heap.clear();
+    }
+
+    fn cost(&self, i: usize) -> u64 {
+        self.reached[i] >> 3
     }
 }
 
@@ -169,35 +171,34 @@ pub fn search_with(
     let geom = *bev.geometry();
     s.reset(geom.len());
     let pass = s.pass;
-    s.cells[start] = Reached {
-        pass,
-        parent: u32::MAX,
-        cost: 0,
-    };
+    s.stamp[start] = pass;
+    s.reached[start] = 0;
     s.heap.push(Open {
         estimate: 0,
         heuristic: 0,
         cell: start as u32,
     });
     while let Some(open) = s.heap.pop() {
-        let (cost, cell) = (open.cost(), open.cell);
-        let i = cell as usize;
+        let (cost, i) = (open.cost(), open.cell as usize);
         if success(i) {
+            // Back along the steps that reached each cell.
             let mut path = vec![i];
-            let mut at = s.cells[i].parent;
-            while at != u32::MAX {
-                path.push(at as usize);
-                at = s.cells[at as usize].parent;
+            let mut at = i;
+            while at != start {
+                let (dx, dy, _) = NEIGHBOURS[(s.reached[at] & 7) as usize];
+                let (c, r) = geom.cell_at(at);
+                at = geom.index((c - dx, r - dy));
+                path.push(at);
             }
             path.reverse();
             return Some(path);
         }
         // A cell is pushed again when a cheaper way to it is found: skip the stale ones.
-        if cost > s.cells[i].cost {
+        if cost > s.cost(i) {
             continue;
         }
         let (c, r) = geom.cell_at(i);
-        for (dx, dy, step) in NEIGHBOURS {
+        for (k, (dx, dy, step)) in NEIGHBOURS.into_iter().enumerate() {
             let xy = (c + dx, r + dy);
             let Some(j) = geom.index_checked(xy) else {
                 continue;
@@ -206,15 +207,11 @@ pub fn search_with(
                 continue;
             };
             let new_cost = cost + unit * step;
-            let seen = &mut s.cells[j];
-            if seen.pass == pass && seen.cost <= new_cost {
+            if s.stamp[j] == pass && s.cost(j) <= new_cost {
                 continue;
             }
-            *seen = Reached {
-                pass,
-                parent: cell,
-                cost: new_cost,
-            };
+            s.stamp[j] = pass;
+            s.reached[j] = new_cost << 3 | k as u64;
             // Capped, so that it fits (see `Open`): a lower one is still a lower bound.
             let h = heuristic(j, xy).min(u32::MAX as u64);
             s.heap.push(Open {
