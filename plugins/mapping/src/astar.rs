@@ -1,6 +1,6 @@
 //! Grid A* over the BEV map (8-connected, octile heuristic) and line-of-sight pruning of
 //! its result. The search is the `pathfinding` crate's `astar` step for step — same heap
-//! order, same tie-breaking, so the same paths — on a flat per-cell array reused between
+//! order, same tie-breaking, so the same paths — on flat per-cell arrays reused between
 //! searches instead of a hash map per search, which made path queries most of an
 //! episode's cost. Costs follow MoMa-LLM: a free cell
 //! costs 1 per cell of step length, an unexplored cell 501, an inflated obstacle is
@@ -8,8 +8,6 @@
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-
-use cmar_msgs::Cell;
 
 use crate::bev::Bev;
 use crate::grid::{bresenham, supercover, CellXY};
@@ -43,14 +41,7 @@ const NEIGHBOURS: [(i32, i32, u64); 8] = [
 
 #[inline]
 pub fn traversal(bev: &Bev, index: usize) -> Traversal {
-    if bev.inflated(index) {
-        return Traversal::Forbidden;
-    }
-    match bev.cell(index) {
-        Cell::Free => Traversal::Free,
-        Cell::Unexplored => Traversal::Unexplored,
-        Cell::Occupied => Traversal::Forbidden,
-    }
+    bev.traversal(index)
 }
 
 #[inline]
@@ -287,6 +278,7 @@ pub fn prune(bev: &Bev, path: &[usize]) -> Vec<usize> {
 mod tests {
     use super::*;
     use crate::bev::BevConfig;
+    use cmar_msgs::Cell;
 
     /// The `pathfinding` crate's search, as this module used it before: the reference.
     fn reference(bev: &Bev, start: usize, goal: usize) -> Option<Vec<usize>> {

@@ -16,6 +16,7 @@
 use cmar_msgs::{BevMap, CameraFrame, Cell, Pose2};
 use cmar_perception::{CameraModel, SurfaceClass};
 
+use crate::astar::Traversal;
 use crate::grid::{bresenham, CellXY, GridGeometry};
 use crate::inflation::Inflation;
 
@@ -73,11 +74,25 @@ pub struct Bev {
     explored: usize,
     /// Explored bounding box: min col, min row, max col, max row.
     bounds: Option<[i32; 4]>,
+    /// How A* may cross each cell, kept with `cells` and the inflation: the search reads
+    /// one byte per neighbour instead of a cell and an inflation count.
+    passage: Vec<Traversal>,
     /// Bumped on every cell change: caches derived from the map compare it.
     revision: u64,
     /// Bumped when a cell joins the wall layer without a cell change (an occupied cell
     /// seen to be wall): path replies depend on the wall layer, the graph does not.
     wall_revision: u64,
+}
+
+/// How a path may cross a cell in state `cell`, inflated or not.
+#[inline]
+fn passage(cell: Cell, inflated: bool) -> Traversal {
+    match cell {
+        Cell::Occupied => Traversal::Forbidden,
+        _ if inflated => Traversal::Forbidden,
+        Cell::Free => Traversal::Free,
+        Cell::Unexplored => Traversal::Unexplored,
+    }
 }
 
 /// Quantises a height to centimetres for the span layer. (A float-to-int cast rather than
@@ -98,6 +113,7 @@ impl Bev {
             walls: vec![false; n],
             spans: vec![[0, 0]; n],
             inflation: Inflation::new(geom, cfg.inflation_radius),
+            passage: vec![Traversal::Unexplored; n],
             evidence: vec![Evidence::default(); n],
             touched: Vec::new(),
             explored: 0,
@@ -127,6 +143,12 @@ impl Bev {
     #[inline]
     pub fn cell(&self, index: usize) -> Cell {
         self.cells[index]
+    }
+
+    /// How a path may cross cell `index`: forbidden when occupied or inflated.
+    #[inline]
+    pub fn traversal(&self, index: usize) -> Traversal {
+        self.passage[index]
     }
 
     /// All cells, row-major.
@@ -249,6 +271,15 @@ impl Bev {
             self.walls[i] = false;
         }
         self.cells[i] = new;
+        if (old == Cell::Occupied) != (new == Cell::Occupied) {
+            for row in self.inflation.disc(xy) {
+                for j in row {
+                    self.passage[j] = passage(self.cells[j], self.inflation.blocked(j));
+                }
+            }
+        }
+        // The cell itself, also when the inflation misses it (a zero radius).
+        self.passage[i] = passage(new, self.inflation.blocked(i));
         self.revision += 1;
         true
     }

@@ -3,6 +3,8 @@
 //! increments), so planning never rebuilds an inflated grid: a cell is forbidden exactly
 //! when its count is non-zero.
 
+use std::ops::RangeInclusive;
+
 use crate::grid::{CellXY, GridGeometry};
 
 #[derive(Debug, Clone)]
@@ -45,23 +47,36 @@ impl Inflation {
         self.apply(cell, |c| *c = c.saturating_sub(1));
     }
 
-    fn apply(&mut self, (cx, cy): CellXY, f: impl Fn(&mut u16)) {
-        let (w, h) = (self.geom.width as i32, self.geom.height as i32);
-        for &(dy, half) in &self.spans {
-            let y = cy + dy;
-            if y < 0 || y >= h {
-                continue;
-            }
-            let (x0, x1) = ((cx - half).max(0), (cx + half).min(w - 1));
-            if x0 > x1 {
-                continue;
-            }
-            let row = y as usize * w as usize;
-            for c in &mut self.counts[row + x0 as usize..=row + x1 as usize] {
+    fn apply(&mut self, cell: CellXY, f: impl Fn(&mut u16)) {
+        for row in disc_rows(&self.geom, &self.spans, cell) {
+            for c in &mut self.counts[row] {
                 f(c);
             }
         }
     }
+
+    /// The cells an obstacle at `cell` inflates, as index ranges row by row (clipped to
+    /// the grid).
+    pub fn disc(&self, cell: CellXY) -> impl Iterator<Item = RangeInclusive<usize>> + '_ {
+        disc_rows(&self.geom, &self.spans, cell)
+    }
+}
+
+fn disc_rows<'a>(
+    geom: &GridGeometry,
+    spans: &'a [(i32, i32)],
+    (cx, cy): CellXY,
+) -> impl Iterator<Item = RangeInclusive<usize>> + 'a {
+    let (w, h) = (geom.width as i32, geom.height as i32);
+    spans.iter().filter_map(move |&(dy, half)| {
+        let y = cy + dy;
+        let (x0, x1) = ((cx - half).max(0), (cx + half).min(w - 1));
+        if y < 0 || y >= h || x0 > x1 {
+            return None;
+        }
+        let row = y as usize * w as usize;
+        Some(row + x0 as usize..=row + x1 as usize)
+    })
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 
 mod common;
 
-use cmar_mapping::{Bev, MapConfig, Mapper};
+use cmar_mapping::{Bev, MapConfig, Mapper, Traversal};
 use cmar_msgs::{Cell, Pose2};
 use cmar_node::Params;
 use cmar_perception::CameraModel;
@@ -213,4 +213,59 @@ fn the_same_frames_give_the_same_map_and_topology() {
     let (a, b) = (run(), run());
     assert_eq!(a, b);
     assert!(!a.1.frontiers.is_empty());
+}
+
+/// The map keeps how a path may cross each cell as cells change; after any sequence of
+/// changes it must be what the cell and its occupied neighbours within the inflation
+/// radius say, computed from scratch.
+#[test]
+fn each_cells_traversal_follows_the_cells_and_the_inflation() {
+    let mut cfg = MapConfig::from_params(&Params::default()).bev;
+    cfg.extent_m = 3.0;
+    for radius in [0.0, 0.05, 0.12] {
+        cfg.inflation_radius = radius;
+        let mut bev = Bev::new(cfg, [0.0, 0.0]);
+        let g = *bev.geometry();
+        let r_cells = radius / g.resolution + 1e-9;
+        let mut state = 12345u64;
+        for step in 0..4000 {
+            // A linear congruential walk over cells and states: occupied cells come and
+            // go (opened doors, cleared obstacles), walls too, some cells back to unknown.
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let i = (state >> 33) as usize % g.len();
+            let xy = g.cell_at(i);
+            match (state >> 20) % 7 {
+                0 | 1 => bev.set(xy, Cell::Occupied),
+                2 => bev.set_wall(xy),
+                3 => bev.set(xy, Cell::Unexplored),
+                _ => bev.set(xy, Cell::Free),
+            };
+            if step % 500 != 499 {
+                continue;
+            }
+            for j in 0..g.len() {
+                let (c, r) = g.cell_at(j);
+                let k = r_cells.floor() as i32;
+                let inflated = (-k..=k).any(|dy| {
+                    (-k..=k).any(|dx| {
+                        (dx * dx + dy * dy) as f64 <= r_cells * r_cells
+                            && bev.get((c + dx, r + dy)) == Some(Cell::Occupied)
+                    })
+                });
+                let want = match bev.cell(j) {
+                    Cell::Occupied => Traversal::Forbidden,
+                    _ if inflated => Traversal::Forbidden,
+                    Cell::Free => Traversal::Free,
+                    Cell::Unexplored => Traversal::Unexplored,
+                };
+                assert_eq!(
+                    bev.traversal(j),
+                    want,
+                    "radius {radius} step {step} cell {j}"
+                );
+            }
+        }
+    }
 }
