@@ -92,7 +92,7 @@ impl AstarScratch {
 /// heuristic's share of the estimate instead of the cost (cost = estimate − heuristic),
 /// so that it fits in 16 bytes rather than 24: the heap moves entries on every push and
 /// pop. For equal estimates the larger cost is the smaller heuristic, so the order is
-/// the same. A heuristic is a few thousand per cell of distance: `u32` holds it for any
+/// the same. A heuristic is about a thousand per cell of distance: `u32` holds it for any
 /// grid that fits in memory, and a larger one is capped.
 #[derive(Debug, Clone, Copy)]
 struct Open {

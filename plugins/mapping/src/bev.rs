@@ -1,6 +1,7 @@
 //! The bird's-eye-view occupancy grid: unexplored / free / occupied cells, a wall layer,
-//! the inflation layer, and the incremental update from one depth frame. It owns the map
-//! state and never plans or extracts frontiers itself.
+//! the inflation layer, each cell's traversal for path search (kept with the other two),
+//! and the incremental update from one depth frame. It owns the map state and never
+//! plans or extracts frontiers itself.
 //!
 //! Update rule for one frame (MoMa-LLM writes floor first, then obstacles):
 //! * a point labelled wall, or with z in `[obstacle_min_z, obstacle_max_z]`, is a *hit*:
