@@ -273,14 +273,15 @@ impl Bev {
         }
         self.cells[i] = new;
         if (old == Cell::Occupied) != (new == Cell::Occupied) {
+            // The inflation changed over the disc, which holds the cell itself too.
             for row in self.inflation.disc(xy) {
                 for j in row {
                     self.passage[j] = passage(self.cells[j], self.inflation.blocked(j));
                 }
             }
+        } else {
+            self.passage[i] = passage(new, self.inflation.blocked(i));
         }
-        // The cell itself, also when the inflation misses it (a zero radius).
-        self.passage[i] = passage(new, self.inflation.blocked(i));
         self.revision += 1;
         true
     }

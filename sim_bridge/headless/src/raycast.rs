@@ -299,25 +299,41 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    #[test]
-    fn grid_walk_finds_the_same_hit_as_testing_every_box() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let boxes: Vec<BoxPart> = (0..60)
+    /// `n` upright boxes over `area` (z centres 0..2 m), half extents up to `half_max`,
+    /// at random yaws except where `unrotated(i)`.
+    fn random_boxes(
+        rng: &mut ChaCha8Rng,
+        n: u32,
+        area: [f64; 2],
+        half_max: [f64; 3],
+        unrotated: impl Fn(u32) -> bool,
+    ) -> Vec<BoxPart> {
+        (0..n)
             .map(|i| BoxPart {
                 centre: [
-                    rng.gen_range(0.0..8.0),
-                    rng.gen_range(0.0..6.0),
+                    rng.gen_range(0.0..area[0]),
+                    rng.gen_range(0.0..area[1]),
                     rng.gen_range(0.0..2.0),
                 ],
-                yaw: rng.gen_range(-3.0..3.0),
+                yaw: if unrotated(i) {
+                    0.0
+                } else {
+                    rng.gen_range(-3.0..3.0)
+                },
                 half: [
-                    rng.gen_range(0.05..1.5),
-                    rng.gen_range(0.02..0.5),
-                    rng.gen_range(0.05..1.0),
+                    rng.gen_range(0.05..half_max[0]),
+                    rng.gen_range(0.02..half_max[1]),
+                    rng.gen_range(0.05..half_max[2]),
                 ],
                 instance: i + 1,
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn grid_walk_finds_the_same_hit_as_testing_every_box() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let boxes = random_boxes(&mut rng, 60, [8.0, 6.0], [1.5, 0.5, 1.0], |_| false);
         let grid = BoxGrid::new(&boxes);
         let mut scratch = grid.scratch();
         for k in 0..2000u32 {
@@ -350,27 +366,8 @@ mod tests {
     #[test]
     fn the_written_out_slab_test_is_parrys_to_the_bit() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let boxes: Vec<BoxPart> = (0..40)
-            .map(|i| BoxPart {
-                centre: [
-                    rng.gen_range(0.0..4.0),
-                    rng.gen_range(0.0..4.0),
-                    rng.gen_range(0.0..2.0),
-                ],
-                // Axis-aligned boxes too, as most furniture is.
-                yaw: if i % 3 == 0 {
-                    0.0
-                } else {
-                    rng.gen_range(-3.0..3.0)
-                },
-                half: [
-                    rng.gen_range(0.05..1.0),
-                    rng.gen_range(0.02..1.0),
-                    rng.gen_range(0.05..1.0),
-                ],
-                instance: i + 1,
-            })
-            .collect();
+        // Axis-aligned boxes too, as most furniture is.
+        let boxes = random_boxes(&mut rng, 40, [4.0, 4.0], [1.0; 3], |i| i % 3 == 0);
         let grid = BoxGrid::new(&boxes);
         let mut hits = 0;
         for k in 0..4000 {
