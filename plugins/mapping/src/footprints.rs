@@ -122,10 +122,13 @@ impl Footprints {
             });
         // The regions' copy of the map is the flood's to mark.
         let mut code = regions.code;
-        let rooms = if seg.rooms < u16::MAX as usize {
-            border_rooms::<u16>(&mut code, pw, seeds, &regions.border)
+        let (n, borders) = (code.len(), &regions.border);
+        let rooms = if seg.rooms <= PACKED_ROOMS {
+            border_rooms(&mut code, pw, seeds, borders, Packed)
+        } else if seg.rooms < u16::MAX as usize {
+            border_rooms(&mut code, pw, seeds, borders, Separate::<u16>::new(n))
         } else {
-            border_rooms::<u32>(&mut code, pw, seeds, &regions.border)
+            border_rooms(&mut code, pw, seeds, borders, Separate::<u32>::new(n))
         };
         Self {
             crop: Some(crop),
@@ -154,8 +157,86 @@ impl Footprints {
     }
 }
 
-/// A cell's room in the flood: as narrow as the room count allows, since the flood's
-/// time is memory traffic (a 16-bit label made it about a seventh faster).
+/// Where the flood keeps each cell's room. The flood's time is memory traffic, so the
+/// room goes in the cell's own code byte when the ids fit ([`Packed`]), else in a label
+/// array as narrow as the room count allows ([`Separate`]). Packing made the flood about a
+/// third faster than a separate 16-bit label (6.3 ms to 3.8 ms on the benchmark's 600 ×
+/// 600 map), which had been about a seventh faster than a 32-bit one.
+trait RoomStore {
+    /// What a cell passes on to the cells it reaches.
+    type Label: Copy;
+    /// Marks seed `i` `SEEN`, in `room`.
+    fn seed(&mut self, code: &mut [u8], i: usize, room: u32);
+    fn label(&self, code: &[u8], i: usize) -> Self::Label;
+    /// Marks unlabelled cell `j` (code `c`) `SEEN`, with `label`.
+    fn give(&mut self, code: &mut [u8], j: usize, c: u8, label: Self::Label);
+    /// The room of cell `j`, `UNLABELLED` if the flood never reached it.
+    fn room(&self, code: &[u8], j: usize) -> u32;
+}
+
+/// Rooms whose ids fit in a padded cell's code beside its state (bits 0–1) and `SEEN`
+/// (bit 7): bits 2–6.
+const PACKED_ROOMS: usize = 32;
+const ROOM_SHIFT: u32 = 2;
+const STATE_BITS: u8 = 3;
+
+/// The room in bits 2–6 of the cell's code.
+struct Packed;
+
+impl RoomStore for Packed {
+    /// `SEEN` and the room bits.
+    type Label = u8;
+    fn seed(&mut self, code: &mut [u8], i: usize, room: u32) {
+        code[i] |= SEEN | ((room as u8) << ROOM_SHIFT);
+    }
+    #[inline]
+    fn label(&self, code: &[u8], i: usize) -> u8 {
+        code[i] & !STATE_BITS
+    }
+    #[inline]
+    fn give(&mut self, code: &mut [u8], j: usize, c: u8, label: u8) {
+        code[j] = c | label;
+    }
+    fn room(&self, code: &[u8], j: usize) -> u32 {
+        let c = code[j];
+        if c & SEEN == 0 {
+            UNLABELLED
+        } else {
+            ((c & !SEEN) >> ROOM_SHIFT) as u32
+        }
+    }
+}
+
+/// The room in a label array beside the codes.
+struct Separate<L>(Vec<L>);
+
+impl<L: Label> Separate<L> {
+    fn new(cells: usize) -> Self {
+        Self(vec![L::NONE; cells])
+    }
+}
+
+impl<L: Label> RoomStore for Separate<L> {
+    type Label = L;
+    fn seed(&mut self, code: &mut [u8], i: usize, room: u32) {
+        code[i] |= SEEN;
+        self.0[i] = L::of(room);
+    }
+    #[inline]
+    fn label(&self, _: &[u8], i: usize) -> L {
+        self.0[i]
+    }
+    #[inline]
+    fn give(&mut self, code: &mut [u8], j: usize, c: u8, label: L) {
+        code[j] = c | SEEN;
+        self.0[j] = label;
+    }
+    fn room(&self, _: &[u8], j: usize) -> u32 {
+        self.0[j].room()
+    }
+}
+
+/// A cell's room in a [`Separate`] label array.
 trait Label: Copy {
     const NONE: Self;
     fn of(room: u32) -> Self;
@@ -190,19 +271,18 @@ impl Label for u32 {
 /// (breadth-first from the seeds in order, 8-connected through free cells), then each
 /// border the rooms of its cells, sorted (`UNLABELLED` for a cell no room reached).
 /// `code` gets every labelled cell marked `SEEN`: one byte read per neighbour.
-fn border_rooms<L: Label>(
+fn border_rooms<S: RoomStore>(
     code: &mut [u8],
     pw: usize,
     seeds: impl Iterator<Item = (usize, u32)>,
     borders: &[Vec<u32>],
+    mut store: S,
 ) -> Vec<Vec<u32>> {
-    let mut room = vec![L::NONE; code.len()];
     // A Vec read from `head` is the FIFO.
     let mut queue: Vec<u32> = Vec::with_capacity(code.len() / 2);
     for (i, rm) in seeds {
         if code[i] & SEEN == 0 {
-            code[i] |= SEEN;
-            room[i] = L::of(rm);
+            store.seed(code, i, rm);
             queue.push(i as u32);
         }
     }
@@ -213,14 +293,14 @@ fn border_rooms<L: Label>(
     while head < queue.len() {
         let i = queue[head] as usize;
         head += 1;
+        let label = store.label(code, i);
         for o in around {
             let j = (i as isize + o) as usize;
             let c = code[j];
             if c != FREE && c != OCCUPIED {
                 continue;
             }
-            code[j] = c | SEEN;
-            room[j] = room[i];
+            store.give(code, j, c, label);
             // Occupied cells are labelled but do not pass the label on: a wall belongs to
             // the room that reached it first, not to both sides.
             if c == FREE {
@@ -231,7 +311,10 @@ fn border_rooms<L: Label>(
     borders
         .iter()
         .map(|border| {
-            let mut r: Vec<u32> = border.iter().map(|&j| room[j as usize].room()).collect();
+            let mut r: Vec<u32> = border
+                .iter()
+                .map(|&j| store.room(code, j as usize))
+                .collect();
             r.sort_unstable();
             r.dedup();
             r
@@ -244,9 +327,9 @@ mod tests {
     use super::*;
 
     /// Two rooms in a padded 6 × 3 strip (one seed each end), a wall cell in the middle
-    /// row, an unexplored hole: both label widths give the same rooms.
+    /// row, an unexplored hole: every label width gives the same rooms.
     #[test]
-    fn both_label_widths_flood_alike() {
+    fn every_label_width_floods_alike() {
         let (pw, ph) = (8usize, 5usize);
         let mut code = vec![OUTSIDE; pw * ph];
         for r in 1..4 {
@@ -261,10 +344,67 @@ mod tests {
             vec![(pw + 2) as u32, (pw + 4) as u32],
             vec![(2 * pw + 4) as u32],
         ];
-        let narrow = border_rooms::<u16>(&mut code.clone(), pw, seeds.into_iter(), &borders);
-        let wide = border_rooms::<u32>(&mut code, pw, seeds.into_iter(), &borders);
+        let n = code.len();
+        let narrow = border_rooms(
+            &mut code.clone(),
+            pw,
+            seeds.into_iter(),
+            &borders,
+            Separate::<u16>::new(n),
+        );
+        let packed = border_rooms(&mut code.clone(), pw, seeds.into_iter(), &borders, Packed);
+        let wide = border_rooms(
+            &mut code,
+            pw,
+            seeds.into_iter(),
+            &borders,
+            Separate::<u32>::new(n),
+        );
         assert_eq!(narrow, wide);
+        assert_eq!(packed, wide);
         // The wall is two steps from the right seed, three from the left one.
         assert_eq!(narrow, vec![vec![0, 7], vec![7]]);
+    }
+
+    /// Random padded maps (free, occupied and unexplored cells; repeated seeds, seeds
+    /// walled in, every room id up to the packed limit, borders anywhere): the packed
+    /// flood gives every border the rooms the 16-bit flood does.
+    #[test]
+    fn the_packed_flood_is_the_16_bit_flood() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move |n: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % n
+        };
+        for _ in 0..200 {
+            let (pw, ph) = (3 + next(40) as usize, 3 + next(40) as usize);
+            let mut code = vec![OUTSIDE; pw * ph];
+            for r in 1..ph - 1 {
+                for c in 1..pw - 1 {
+                    code[r * pw + c] = match next(10) {
+                        0 | 1 => OCCUPIED,
+                        2 => UNEXPLORED,
+                        _ => FREE,
+                    };
+                }
+            }
+            let inner = |next: &mut dyn FnMut(u64) -> u64| {
+                let (r, c) = (1 + next(ph as u64 - 2), 1 + next(pw as u64 - 2));
+                r as usize * pw + c as usize
+            };
+            let seeds: Vec<(usize, u32)> = (0..next(12))
+                .map(|_| (inner(&mut next), next(PACKED_ROOMS as u64) as u32))
+                .collect();
+            let borders: Vec<Vec<u32>> = (0..4)
+                .map(|_| (0..next(30)).map(|_| inner(&mut next) as u32).collect())
+                .collect();
+            let narrow = Separate::<u16>::new(code.len());
+            let seeds = seeds.iter().copied();
+            let want = border_rooms(&mut code.clone(), pw, seeds.clone(), &borders, narrow);
+            let got = border_rooms(&mut code, pw, seeds, &borders, Packed);
+            assert_eq!(got, want);
+        }
     }
 }

@@ -6,7 +6,7 @@
 use cmar_msgs::{Cell, Frontier, FrontierKind};
 
 use crate::bev::Bev;
-use crate::grid::{CellXY, Marks};
+use crate::grid::CellXY;
 
 /// Clusters below this many cells (0.3 m at 5 cm) are dropped: a sliver that thin is a
 /// rounding artefact at an obstacle's edge, not an opening worth a decision.
@@ -33,9 +33,9 @@ const N8: [(i32, i32); 8] = [
 /// Reusable buffers: a frontier pass allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
 pub struct FrontierScratch {
-    /// Cells visited by this pass's flood fill.
-    visited: Marks,
-    /// 1 = frontier cell, 2 = already clustered; reset through `cells` after each pass.
+    /// Per grid cell: `VISITED` by this pass's flood fill, `FRONTIER`, `CLUSTERED`. One
+    /// byte per cell in one array, cleared each pass: the flood's time is memory traffic,
+    /// and a separate 32-bit visit stamp per cell was four times these bytes again.
     state: Vec<u8>,
     queue: Vec<u32>,
     cells: Vec<u32>,
@@ -44,13 +44,17 @@ pub struct FrontierScratch {
 
 impl FrontierScratch {
     fn reset(&mut self, n: usize) {
-        if self.visited.reset(n) {
-            self.state = vec![0; n];
-        }
+        self.state.clear();
+        self.state.resize(n, 0);
         self.queue.clear();
         self.cells.clear();
     }
 }
+
+/// `FrontierScratch::state` bits.
+const VISITED: u8 = 1;
+const FRONTIER: u8 = 2;
+const CLUSTERED: u8 = 4;
 
 /// A free cell with an unexplored 4-neighbour and no occupied 8-neighbour.
 fn is_frontier(cells: &[Cell], gw: usize, gh: usize, i: usize) -> bool {
@@ -165,24 +169,25 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
     let cells = bev.cells();
     let (gw, gh) = (geom.width as usize, geom.height as usize);
     let free = |i: usize| cells[i] == Cell::Free;
+    let visited = |state: &[u8], i: usize| state[i] & VISITED != 0;
     s.queue.push(start as u32);
     while let Some(seed) = s.queue.pop() {
         let seed = seed as usize;
-        if s.visited.is_marked(seed) {
+        if visited(&s.state, seed) {
             continue;
         }
         let row = seed - seed % gw;
         let (mut a, mut b) = (seed, seed);
-        while a > row && free(a - 1) && !s.visited.is_marked(a - 1) {
+        while a > row && free(a - 1) && !visited(&s.state, a - 1) {
             a -= 1;
         }
-        while b + 1 < row + gw && free(b + 1) && !s.visited.is_marked(b + 1) {
+        while b + 1 < row + gw && free(b + 1) && !visited(&s.state, b + 1) {
             b += 1;
         }
         for i in a..=b {
-            s.visited.mark(i);
+            s.state[i] |= VISITED;
             if is_frontier(cells, gw, gh, i) {
-                s.state[i] = 1;
+                s.state[i] |= FRONTIER;
                 s.cells.push(i as u32);
             }
         }
@@ -197,7 +202,7 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
             let mut in_run = false;
             for x in lo..=hi {
                 let j = base + x;
-                let open = free(j) && !s.visited.is_marked(j);
+                let open = free(j) && !visited(&s.state, j);
                 if open && !in_run {
                     s.queue.push(j as u32);
                 }
@@ -211,10 +216,10 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
     let mut found = Vec::new();
     for k in 0..s.cells.len() {
         let seed = s.cells[k] as usize;
-        if s.state[seed] != 1 {
+        if s.state[seed] & CLUSTERED != 0 {
             continue;
         }
-        s.state[seed] = 2;
+        s.state[seed] |= CLUSTERED;
         s.cluster.clear();
         s.queue.push(seed as u32);
         while let Some(i) = s.queue.pop() {
@@ -222,8 +227,8 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
             let xy = geom.cell_at(i as usize);
             for (dx, dy) in N8 {
                 if let Some(j) = at((xy.0 + dx, xy.1 + dy)) {
-                    if s.state[j] == 1 {
-                        s.state[j] = 2;
+                    if s.state[j] & (FRONTIER | CLUSTERED) == FRONTIER {
+                        s.state[j] |= CLUSTERED;
                         s.queue.push(j as u32);
                     }
                 }
@@ -238,9 +243,6 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
             cells: s.cluster.clone(),
             medoid,
         });
-    }
-    for &i in &s.cells {
-        s.state[i as usize] = 0;
     }
     found
 }

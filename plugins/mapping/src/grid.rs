@@ -23,43 +23,6 @@ pub const N8_CCW: [CellXY; 8] = [
 /// smaller map, not a multi-gigabyte allocation. 4096 is 40 m at 1 cm.
 pub const MAX_CELLS_PER_SIDE: u32 = 4096;
 
-/// Per-cell marks cleared in O(1) between passes: a cell is marked when its stamp is the
-/// current epoch (floods and searches reuse one of these instead of clearing a grid).
-#[derive(Debug, Clone, Default)]
-pub struct Marks {
-    stamp: Vec<u32>,
-    epoch: u32,
-}
-
-impl Marks {
-    /// Starts a pass over `n` cells with none marked; returns whether the cells were
-    /// re-allocated (a new size), so callers can size their own per-cell arrays with it.
-    pub fn reset(&mut self, n: usize) -> bool {
-        let resized = self.stamp.len() != n;
-        if resized {
-            self.stamp = vec![0; n];
-            self.epoch = 0;
-        }
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            // Wrapped after 4 billion passes: clear once rather than misread old marks.
-            self.stamp.iter_mut().for_each(|v| *v = 0);
-            self.epoch = 1;
-        }
-        resized
-    }
-
-    #[inline]
-    pub fn is_marked(&self, i: usize) -> bool {
-        self.stamp[i] == self.epoch
-    }
-
-    #[inline]
-    pub fn mark(&mut self, i: usize) {
-        self.stamp[i] = self.epoch;
-    }
-}
-
 /// A fixed, world-aligned grid: row-major, row 0 at `origin[1]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridGeometry {
@@ -213,24 +176,6 @@ pub fn supercover(a: CellXY, b: CellXY, mut visit: impl FnMut(CellXY) -> bool) -
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn marks_clear_between_passes_and_after_the_epoch_wraps() {
-        let mut m = Marks::default();
-        assert!(m.reset(4), "first pass allocates");
-        m.mark(2);
-        assert!(m.is_marked(2) && !m.is_marked(1));
-        assert!(!m.reset(4), "same size: no allocation");
-        assert!(!m.is_marked(2), "a new pass starts unmarked");
-        m.mark(3);
-        m.epoch = u32::MAX;
-        m.mark(1);
-        m.reset(4);
-        assert!(
-            (0..4).all(|i| !m.is_marked(i)),
-            "a wrapped epoch misreads no old mark"
-        );
-    }
 
     #[test]
     fn cells_round_trip_and_borders_are_world_aligned() {

@@ -124,8 +124,8 @@ pub struct GraphScratch {
     skel: Vec<bool>,
     thin: ThinScratch,
     vid: Vec<u32>,
-    /// The crop's [`row_gaps`], for the nodes' clearance.
-    gaps: Vec<u32>,
+    /// The crop's non-free cells by rows, for the nodes' clearance.
+    blocked: Blocked,
 }
 
 struct Chain {
@@ -159,23 +159,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     s.skel.clear();
     s.skel.resize(n, false);
     for r in 0..h {
-        let row = &s.free[r * w..(r + 1) * w];
-        let up = if r > 0 {
-            &s.free[(r - 1) * w..r * w]
-        } else {
-            row
-        };
-        let down = if r + 1 < h {
-            &s.free[(r + 1) * w..(r + 2) * w]
-        } else {
-            row
-        };
-        let out = &mut s.skel[r * w..(r + 1) * w];
-        for c in 0..w {
-            let left = c == 0 || row[c - 1];
-            let right = c + 1 == w || row[c + 1];
-            out[c] = row[c] && left && right && up[c] && down[c];
-        }
+        skeleton_row(&s.free, w, h, r, &mut s.skel[r * w..(r + 1) * w]);
     }
     thin_tracked(&mut s.skel, w, h, (crop.c0, crop.r0), &mut s.thin);
 
@@ -183,10 +167,17 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     s.vid.clear();
     s.vid.resize(n, u32::MAX);
     let mut pix: Vec<u32> = Vec::new();
-    for i in 0..n {
-        if s.skel[i] {
-            s.vid[i] = pix.len() as u32;
-            pix.push(i as u32);
+    // The skeleton is a few pixels in a hundred: whole blocks of none are skipped.
+    for (b, block) in s.skel.chunks(SKIP_BLOCK).enumerate() {
+        if !block.iter().fold(false, |any, &p| any | p) {
+            continue;
+        }
+        for (k, &p) in block.iter().enumerate() {
+            if p {
+                let i = b * SKIP_BLOCK + k;
+                s.vid[i] = pix.len() as u32;
+                pix.push(i as u32);
+            }
         }
     }
     let on = |c: i32, r: i32| -> Option<u32> {
@@ -422,7 +413,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     let best = (0..nn).max_by(|&a, &b| size[a].cmp(&size[b]).then(b.cmp(&a)));
     let mut graph = VoronoiGraph::default();
     if let Some(best) = best {
-        row_gaps(&s.free, w, &mut s.gaps);
+        s.blocked.build(&s.free, w);
         let mut new_id = vec![u32::MAX; nn];
         for i in 0..nn {
             if find(&mut comp, i) == best {
@@ -430,7 +421,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
                 graph.nodes.push(GraphVertex {
                     position: geom.centre_of(cells[i]),
                     cell: cells[i],
-                    clearance: clearance_sq(&s.gaps, w, h, crop_index[i])
+                    clearance: clearance_sq(&s.blocked, w, h, crop_index[i])
                         .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * res),
                 });
             }
@@ -448,52 +439,120 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     graph
 }
 
-/// No non-free cell in the row.
-const NO_GAP: u32 = u32::MAX;
+/// Pixels per block of the skeleton scan that are tested together.
+const SKIP_BLOCK: usize = 64;
 
-/// Per crop cell, the distance (cells) along its row to the nearest non-free cell of that
-/// row (0 for a non-free cell), `NO_GAP` if the row has none.
-fn row_gaps(free: &[bool], w: usize, out: &mut Vec<u32>) {
-    out.clear();
-    out.resize(free.len(), NO_GAP);
-    for (row, gaps) in free.chunks(w).zip(out.chunks_mut(w)) {
-        let mut last: Option<usize> = None;
-        for (c, (&f, g)) in row.iter().zip(gaps.iter_mut()).enumerate() {
-            if !f {
-                last = Some(c);
-            }
-            if let Some(l) = last {
-                *g = (c - l) as u32;
+/// Row `r` of the skeleton candidates: free cells whose 4-neighbours are free too (step 2
+/// of the module doc; beyond the crop counts as free, the crop's margin is unexplored).
+/// Written as whole-row ands so that it vectorises: it runs over every crop cell.
+fn skeleton_row(free: &[bool], w: usize, h: usize, r: usize, out: &mut [bool]) {
+    let row = &free[r * w..(r + 1) * w];
+    let up = if r > 0 {
+        &free[(r - 1) * w..r * w]
+    } else {
+        row
+    };
+    let down = if r + 1 < h {
+        &free[(r + 1) * w..(r + 2) * w]
+    } else {
+        row
+    };
+    for ((o, &here), (&u, &d)) in out.iter_mut().zip(row).zip(up.iter().zip(down)) {
+        *o = here & u & d;
+    }
+    if w < 2 {
+        return;
+    }
+    // Left and right neighbours; the crop's first and last columns have only one.
+    out[0] &= row[1];
+    out[w - 1] &= row[w - 2];
+    for ((o, &left), &right) in out[1..w - 1].iter_mut().zip(&row[..w - 2]).zip(&row[2..]) {
+        *o &= left & right;
+    }
+}
+
+/// The crop's non-free cells, one bit per cell and whole words per row, for the nodes'
+/// clearance: a row's nearest non-free cell to a column is a few word operations away,
+/// where a table of every cell's distance along its row took a pass over the crop.
+#[derive(Debug, Clone, Default)]
+struct Blocked {
+    /// Words per row.
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl Blocked {
+    fn build(&mut self, free: &[bool], w: usize) {
+        self.words = w.div_ceil(64);
+        self.bits.clear();
+        for row in free.chunks(w) {
+            for chunk in row.chunks(64) {
+                let word = chunk
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |acc, (k, &f)| acc | (u64::from(!f) << k));
+                self.bits.push(word);
             }
         }
-        let mut next: Option<usize> = None;
-        for (c, (&f, g)) in row.iter().zip(gaps.iter_mut()).enumerate().rev() {
-            if !f {
-                next = Some(c);
+    }
+
+    /// Distance (cells) along row `r` from column `c` to the row's nearest non-free cell,
+    /// if one lies within `limit`.
+    fn gap(&self, r: usize, c: usize, limit: usize) -> Option<usize> {
+        let row = &self.bits[r * self.words..(r + 1) * self.words];
+        let k0 = c / 64;
+        let mut right = None;
+        let (mut k, mut word) = (k0, row[k0] & (!0u64 << (c % 64)));
+        loop {
+            if word != 0 {
+                right = Some(k * 64 + word.trailing_zeros() as usize - c);
+                break;
             }
-            if let Some(n) = next {
-                *g = (*g).min((n - c) as u32);
+            k += 1;
+            if k == row.len() || k * 64 - c > limit {
+                break;
             }
+            word = row[k];
         }
+        let mut left = None;
+        let (mut k, mut word) = (k0, row[k0] & (!0u64 >> (63 - c % 64)));
+        loop {
+            if word != 0 {
+                left = Some(c - (k * 64 + 63 - word.leading_zeros() as usize));
+                break;
+            }
+            if k == 0 || c + 1 - k * 64 > limit {
+                break;
+            }
+            k -= 1;
+            word = row[k];
+        }
+        let g = match (left, right) {
+            (Some(a), Some(b)) => a.min(b),
+            (a, b) => a.or(b)?,
+        };
+        (g <= limit).then_some(g)
     }
 }
 
 /// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
 /// beyond the crop do not count, as in scipy's distance transform), `None` if there is
-/// none, from the [`row_gaps`] of the crop. Exact: the nearest cell of each row is at the
-/// row's gap, and rows are read outwards until one is farther than the best so far.
-fn clearance_sq(gaps: &[u32], w: usize, h: usize, i: usize) -> Option<u64> {
+/// none. Exact: rows are read outwards from the cell's own, each only as far along as
+/// could still beat the best so far, until a row is itself farther than that.
+fn clearance_sq(blocked: &Blocked, w: usize, h: usize, i: usize) -> Option<u64> {
     let (c, r) = (i % w, i / w);
     let mut best: Option<u64> = None;
     for dy in 0..=r.max(h - 1 - r) {
         let dy2 = (dy * dy) as u64;
-        if best.is_some_and(|b| b <= dy2) {
-            break;
-        }
+        // Columns farther than this cannot beat `best` on this row.
+        let limit = match best {
+            Some(b) if b <= dy2 => break,
+            Some(b) => (b - dy2 - 1).isqrt() as usize,
+            None => w,
+        };
         let rows = [r.checked_sub(dy), (dy > 0 && r + dy < h).then_some(r + dy)];
         for row in rows.into_iter().flatten() {
-            let g = gaps[row * w + c];
-            if g != NO_GAP {
+            if let Some(g) = blocked.gap(row, c, limit) {
                 let d2 = dy2 + (g as u64).pow(2);
                 if best.is_none_or(|b| d2 < b) {
                     best = Some(d2);
@@ -534,12 +593,17 @@ mod tests {
 
     #[test]
     fn clearance_matches_brute_force_on_a_scattered_grid() {
-        let (w, h) = (23usize, 17usize);
-        // Deterministic scatters of non-free cells, dense and sparse (far nearest cells).
-        for period in [37, 211] {
+        // Deterministic scatters of non-free cells, dense and sparse (far nearest cells),
+        // in crops narrower than a word and wider than two.
+        for (w, h, period) in [
+            (23usize, 17usize, 37),
+            (23, 17, 211),
+            (150, 9, 97),
+            (150, 9, 1201),
+        ] {
             let free: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % period != 0).collect();
-            let mut gaps = Vec::new();
-            row_gaps(&free, w, &mut gaps);
+            let mut blocked = Blocked::default();
+            blocked.build(&free, w);
             for i in 0..w * h {
                 let (c, r) = ((i % w) as i64, (i / w) as i64);
                 let brute = (0..w * h)
@@ -547,15 +611,15 @@ mod tests {
                     .map(|j| ((j % w) as i64 - c).pow(2) + ((j / w) as i64 - r).pow(2))
                     .min()
                     .map(|d| d as u64);
-                assert_eq!(clearance_sq(&gaps, w, h, i), brute, "cell ({c}, {r})");
+                assert_eq!(clearance_sq(&blocked, w, h, i), brute, "cell ({c}, {r})");
             }
         }
     }
 
     #[test]
     fn clearance_of_an_all_free_crop_is_none() {
-        let mut gaps = Vec::new();
-        row_gaps(&[true; 6], 3, &mut gaps);
-        assert_eq!(clearance_sq(&gaps, 3, 2, 4), None);
+        let mut blocked = Blocked::default();
+        blocked.build(&[true; 6], 3);
+        assert_eq!(clearance_sq(&blocked, 3, 2, 4), None);
     }
 }
