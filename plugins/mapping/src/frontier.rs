@@ -56,9 +56,9 @@ const VISITED: u8 = 1;
 const FRONTIER: u8 = 2;
 const CLUSTERED: u8 = 4;
 
-/// A free cell with an unexplored 4-neighbour and no occupied 8-neighbour.
-fn is_frontier(cells: &[Cell], gw: usize, gh: usize, i: usize) -> bool {
-    let (c, r) = (i % gw, i / gw);
+/// A free cell with an unexplored 4-neighbour and no occupied 8-neighbour: cell `i`, at
+/// column `c` and row `r` (given: the flood knows them, and a division per cell showed).
+fn is_frontier(cells: &[Cell], gw: usize, gh: usize, i: usize, (c, r): (usize, usize)) -> bool {
     if c == 0 || r == 0 || c + 1 == gw || r + 1 == gh {
         // On the rim of the grid: bounds-checked neighbours.
         let at = |(dx, dy): (i32, i32)| {
@@ -184,15 +184,15 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
         while b + 1 < row + gw && free(b + 1) && !visited(&s.state, b + 1) {
             b += 1;
         }
+        let r = row / gw;
         for i in a..=b {
             s.state[i] |= VISITED;
-            if is_frontier(cells, gw, gh, i) {
+            if is_frontier(cells, gw, gh, i, (i - row, r)) {
                 s.state[i] |= FRONTIER;
                 s.cells.push(i as u32);
             }
         }
         // Free runs of the rows above and below that touch the span, 8-connected.
-        let r = row / gw;
         let (lo, hi) = (a.max(row + 1) - 1 - row, (b + 1).min(row + gw - 1) - row);
         for other in [r.wrapping_sub(1), r + 1] {
             if other >= gh {

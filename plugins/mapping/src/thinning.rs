@@ -269,22 +269,28 @@ fn rethin(mask: &mut [bool], w: usize, h: usize, s: &mut ThinScratch) {
     s.differ.clear();
     // The old run deletes nothing from subiteration `old_done` on.
     let mut old_done = 0u32;
+    // Row slices zipped, not indices: this pass runs over every pixel of the crop, and
+    // with the scratch's buffers borrowed apart it compiles to a tight loop.
+    let (old, trace, differ) = (&s.old, &mut s.trace, &mut s.differ);
     for r in 0..h {
-        for c in 0..w {
-            let p = (r + 1) * pw + c + 1;
-            let (was, is) = (s.old[p], mask[r * w + c]);
+        let start = (r + 1) * pw + 1;
+        let row = old[start..start + w]
+            .iter()
+            .zip(&mut trace[start..start + w])
+            .zip(&mask[r * w..(r + 1) * w]);
+        for (c, ((&was, t), &is)) in row.enumerate() {
             if was != KEPT {
                 old_done = old_done.max(was);
             }
             // Present in both: the old decisions stand until shown otherwise. New: not
             // deleted yet.
-            s.trace[p] = match (is, was != ABSENT) {
+            *t = match (is, was != ABSENT) {
                 (true, true) => was,
                 (true, false) => KEPT,
                 (false, _) => ABSENT,
             };
             if is != (was != ABSENT) {
-                s.differ.push(p as u32);
+                differ.push((start + c) as u32);
             }
         }
     }

@@ -164,28 +164,36 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     thin_tracked(&mut s.skel, w, h, (crop.c0, crop.r0), &mut s.thin);
 
     // Skeleton pixels as vertices, numbered in row-major order.
-    s.vid.clear();
-    s.vid.resize(n, u32::MAX);
+    // Read only where the skeleton is (`on` tests the mask first), so ids left from an
+    // earlier rebuild are never seen and the array is not cleared per crop cell.
+    if s.vid.len() < n {
+        s.vid.resize(n, u32::MAX);
+    }
     let mut pix: Vec<u32> = Vec::new();
-    // The skeleton is a few pixels in a hundred: whole blocks of none are skipped.
-    for (b, block) in s.skel.chunks(SKIP_BLOCK).enumerate() {
+    // The skeleton is a few pixels in a hundred, scattered: each block of 64 that holds
+    // any becomes a bit mask whose set bits are visited, rather than a branch per pixel.
+    for (b, block) in s.skel.chunks(64).enumerate() {
+        // Most blocks hold none: an or over the block (vectorised) says so first.
         if !block.iter().fold(false, |any, &p| any | p) {
             continue;
         }
-        for (k, &p) in block.iter().enumerate() {
-            if p {
-                let i = b * SKIP_BLOCK + k;
-                s.vid[i] = pix.len() as u32;
-                pix.push(i as u32);
-            }
+        let mut bits = block.chunks(8).enumerate().fold(0u64, |acc, (k, eight)| {
+            acc | (u64::from(pack8(eight)) << (8 * k))
+        });
+        while bits != 0 {
+            let i = b * 64 + bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            s.vid[i] = pix.len() as u32;
+            pix.push(i as u32);
         }
     }
     let on = |c: i32, r: i32| -> Option<u32> {
         if c < 0 || r < 0 || c >= w as i32 || r >= h as i32 {
             return None;
         }
-        let v = s.vid[r as usize * w + c as usize];
-        (v != u32::MAX).then_some(v)
+        // The mask first: a byte per cell stays in cache where the ids' four do not.
+        let i = r as usize * w + c as usize;
+        s.skel[i].then(|| s.vid[i])
     };
     let nv = pix.len();
     let mut nbr: Vec<[u32; 8]> = vec![[u32::MAX; 8]; nv];
@@ -439,9 +447,6 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     graph
 }
 
-/// Pixels per block of the skeleton scan that are tested together.
-const SKIP_BLOCK: usize = 64;
-
 /// Row `r` of the skeleton candidates: free cells whose 4-neighbours are free too (step 2
 /// of the module doc; beyond the crop counts as free, the crop's margin is unexplored).
 /// Written as whole-row ands so that it vectorises: it runs over every crop cell.
@@ -487,11 +492,16 @@ impl Blocked {
         self.bits.clear();
         for row in free.chunks(w) {
             for chunk in row.chunks(64) {
-                let word = chunk
-                    .iter()
-                    .enumerate()
-                    .fold(0u64, |acc, (k, &f)| acc | (u64::from(!f) << k));
-                self.bits.push(word);
+                let mut free_bits = 0u64;
+                for (k, bytes) in chunk.chunks(8).enumerate() {
+                    free_bits |= u64::from(pack8(bytes)) << (8 * k);
+                }
+                let valid = if chunk.len() == 64 {
+                    !0
+                } else {
+                    (1u64 << chunk.len()) - 1
+                };
+                self.bits.push(!free_bits & valid);
             }
         }
     }
@@ -533,6 +543,22 @@ impl Blocked {
         };
         (g <= limit).then_some(g)
     }
+}
+
+/// Up to 8 flags as the low bits of a byte, flag k in bit k: eight at a time by one
+/// multiplication, which gathers the low bit of each of the eight bytes into the top byte.
+fn pack8(flags: &[bool]) -> u8 {
+    let bytes = match <&[bool; 8]>::try_from(flags) {
+        Ok(eight) => eight.map(u8::from),
+        Err(_) => {
+            let mut bytes = [0u8; 8];
+            for (b, &f) in bytes.iter_mut().zip(flags) {
+                *b = u8::from(f);
+            }
+            bytes
+        }
+    };
+    (u64::from_le_bytes(bytes).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
 }
 
 /// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells

@@ -237,3 +237,26 @@ fn the_config_selects_the_segmentation() {
     let topo = mapper.rebuild_topology().expect("a map");
     assert_eq!(topo.segmentation.rooms, 2);
 }
+
+/// One scratch through a map that grows, changes and shrinks its explored box: every
+/// graph is the graph a fresh scratch builds (the scratch keeps per-cell state between
+/// rebuilds: the thinning's trace and the skeleton's vertex ids).
+#[test]
+fn a_reused_scratch_builds_what_a_fresh_one_does() {
+    let mut bev = Bev::new(cfg().bev, [4.0, 2.0]);
+    let mut kept = GraphScratch::default();
+    let steps: [(&[f64; 2], &[f64; 2], Cell); 5] = [
+        (&[0.0, 0.0], &[3.0, 3.0], Cell::Free),
+        (&[0.0, 0.0], &[8.0, 4.0], Cell::Free),
+        (&[2.0, 1.0], &[2.5, 1.4], Cell::Occupied),
+        (&[5.0, 0.0], &[8.0, 4.0], Cell::Unexplored),
+        (&[0.0, 2.0], &[1.0, 4.0], Cell::Unexplored),
+    ];
+    for (k, (min, max, cell)) in steps.into_iter().enumerate() {
+        paint(&mut bev, *min, *max, cell);
+        let reused = build(&bev, &mut kept);
+        let fresh = build(&bev, &mut GraphScratch::default());
+        assert!(!fresh.nodes.is_empty(), "step {k}: a graph");
+        assert_eq!(reused, fresh, "step {k}");
+    }
+}
