@@ -227,7 +227,7 @@ impl Mapper {
     }
 
     /// As [`Self::rebuild_topology`], and the frontiers labelled with the new topology:
-    /// their clusters are found on a second thread while the graph is rebuilt.
+    /// their clusters are found in the thread pool while this thread rebuilds the topology.
     pub fn rebuild_with_frontiers(&mut self) -> Vec<Frontier> {
         match self.rebuild(true) {
             Some(found) => self.label(&found),
@@ -246,13 +246,15 @@ impl Mapper {
             &mut self.graph_scratch,
             &mut self.scratch,
         );
-        let mut build = || Topology::build(bev, &places, &doors, mode, graph_scratch);
-        let (topo, found) = if with_frontiers {
-            let (topo, found) = rayon::join(build, || clusters(bev, from, scratch));
-            (topo, Some(found))
-        } else {
-            (build(), None)
-        };
+        let mut found = None;
+        // The topology on this thread (see `Topology::build`), the frontier clusters, which
+        // need only the map, in the pool meanwhile.
+        let topo = rayon::in_place_scope(|s| {
+            if with_frontiers {
+                s.spawn(|_| found = Some(clusters(bev, from, scratch)));
+            }
+            Topology::build(bev, &places, &doors, mode, graph_scratch)
+        });
         self.topo = Some(topo);
         self.topo_revision = Some((bev.revision(), self.objects_revision));
         self.frames_since_topo = 0;

@@ -46,24 +46,22 @@ impl Topology {
         mode: RoomSegmentation,
         scratch: &mut GraphScratch,
     ) -> Self {
-        // The unexplored regions need only the map: flooded while the graph is built.
-        let (graph, regions) = rayon::join(
-            || build(bev, scratch),
-            || Regions::flood(bev, Crop::of(bev)),
-        );
-        // The object nodes need only the graph: found while the rooms and their
-        // footprints are.
-        let ((segmentation, footprints), object_nodes) = rayon::join(
-            || {
-                let segmentation = match mode {
-                    RoomSegmentation::Doors => by_doors(&graph, doors),
-                    RoomSegmentation::Constriction => by_constriction(&graph),
-                };
-                let footprints = Footprints::build(regions, &graph, &segmentation);
-                (segmentation, footprints)
-            },
-            || assign_objects(&graph, objects),
-        );
+        // On the calling thread, which has just integrated the frame and holds the map in
+        // its cache: handing the floods to other threads was slower on two cores than doing
+        // them here one after another. Only the object nodes, which need nothing but the
+        // graph, are handed to the pool while the rooms and their footprints are found.
+        let graph = build(bev, scratch);
+        let mut object_nodes = Vec::new();
+        let (segmentation, footprints) = rayon::in_place_scope(|s| {
+            s.spawn(|_| object_nodes = assign_objects(&graph, objects));
+            let regions = Regions::flood(bev, Crop::of(bev));
+            let segmentation = match mode {
+                RoomSegmentation::Doors => by_doors(&graph, doors),
+                RoomSegmentation::Constriction => by_constriction(&graph),
+            };
+            let footprints = Footprints::build(regions, &graph, &segmentation);
+            (segmentation, footprints)
+        });
         let room_centres = centres(&graph, &segmentation);
         Self {
             graph,
