@@ -278,35 +278,40 @@ fn border_rooms<S: RoomStore>(
     borders: &[Vec<u32>],
     mut store: S,
 ) -> Vec<Vec<u32>> {
-    // A Vec read from `head` is the FIFO.
-    let mut queue: Vec<u32> = Vec::with_capacity(code.len() / 2);
+    // The FIFO one breadth at a time: the cells of this breadth in queue order, pushing
+    // the next's in order, is the same order as one queue, and two short vectors stay in
+    // cache where a queue of every explored cell streamed through memory.
+    let mut this: Vec<u32> = Vec::new();
+    let mut next: Vec<u32> = Vec::new();
     for (i, rm) in seeds {
         if code[i] & SEEN == 0 {
             store.seed(code, i, rm);
-            queue.push(i as u32);
+            this.push(i as u32);
         }
     }
     // (dc, dr) = (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1).
     let p = pw as isize;
     let around = [1, -1, p, -p, p + 1, p - 1, 1 - p, -1 - p];
-    let mut head = 0;
-    while head < queue.len() {
-        let i = queue[head] as usize;
-        head += 1;
-        let label = store.label(code, i);
-        for o in around {
-            let j = (i as isize + o) as usize;
-            let c = code[j];
-            if c != FREE && c != OCCUPIED {
-                continue;
-            }
-            store.give(code, j, c, label);
-            // Occupied cells are labelled but do not pass the label on: a wall belongs to
-            // the room that reached it first, not to both sides.
-            if c == FREE {
-                queue.push(j as u32);
+    while !this.is_empty() {
+        for &i in &this {
+            let i = i as usize;
+            let label = store.label(code, i);
+            for o in around {
+                let j = (i as isize + o) as usize;
+                let c = code[j];
+                if c != FREE && c != OCCUPIED {
+                    continue;
+                }
+                store.give(code, j, c, label);
+                // Occupied cells are labelled but do not pass the label on: a wall belongs
+                // to the room that reached it first, not to both sides.
+                if c == FREE {
+                    next.push(j as u32);
+                }
             }
         }
+        std::mem::swap(&mut this, &mut next);
+        next.clear();
     }
     borders
         .iter()
