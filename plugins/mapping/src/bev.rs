@@ -18,7 +18,7 @@ use cmar_msgs::{BevMap, CameraFrame, Cell, Pose2};
 use cmar_perception::{CameraModel, SurfaceClass};
 
 use crate::astar::Traversal;
-use crate::grid::{bresenham, CellXY, GridGeometry};
+use crate::grid::{bresenham, bresenham_indexed, CellXY, GridGeometry};
 use crate::inflation::Inflation;
 
 /// Rays through an occupied cell's obstacle heights, in one frame, that clear it: one
@@ -413,13 +413,10 @@ impl Bev {
         include_target: bool,
     ) {
         let geom = self.geom;
-        bresenham(from, target, |xy, k, n| {
+        let mut pass = |i: usize, k: u32, n: u32| {
             if k == n && !include_target {
-                return true;
+                return;
             }
-            let Some(i) = geom.index_checked(xy) else {
-                return true;
-            };
             // The ray's height over this cell matters only against an obstacle's span.
             let contradicts = self.cells[i] == Cell::Occupied && {
                 let (kf, nf) = (k as f64, n.max(1) as f64);
@@ -433,8 +430,17 @@ impl Bev {
             if contradicts {
                 e.passes = e.passes.saturating_add(1);
             }
-            true
-        });
+        };
+        if geom.contains(from) && geom.contains(target) {
+            bresenham_indexed(from, target, geom.width as usize, pass);
+        } else {
+            bresenham(from, target, |xy, k, n| {
+                if let Some(i) = geom.index_checked(xy) {
+                    pass(i, k, n);
+                }
+                true
+            });
+        }
     }
 
     /// Turns the frame's evidence into cell states and resets it.

@@ -135,6 +135,39 @@ pub fn bresenham(a: CellXY, b: CellXY, mut visit: impl FnMut(CellXY, u32, u32) -
     true
 }
 
+/// [`bresenham`] for a line whose ends both lie in a grid `width` cells wide, visiting
+/// row-major cell indices, kept by adding the step instead of computing them per cell
+/// (the line stays in its ends' bounding box, so every cell is in the grid). The BEV
+/// carves every frame's rays with this.
+pub fn bresenham_indexed(
+    a: CellXY,
+    b: CellXY,
+    width: usize,
+    mut visit: impl FnMut(usize, u32, u32),
+) {
+    let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+    let (sx, sy) = (
+        if a.0 < b.0 { 1 } else { -1 },
+        if a.1 < b.1 { 1 } else { -1 },
+    );
+    let (step_x, step_y) = (sx as isize, sy as isize * width as isize);
+    let n = dx.max(-dy) as u32;
+    let mut i = a.1 as usize * width + a.0 as usize;
+    let mut err = dx + dy;
+    for k in 0..=n {
+        visit(i, k, n);
+        let e2 = 2 * err;
+        if e2 >= dy {
+            err += dy;
+            i = i.wrapping_add_signed(step_x);
+        }
+        if e2 <= dx {
+            err += dx;
+            i = i.wrapping_add_signed(step_y);
+        }
+    }
+}
+
 /// Visits every cell that the segment between the centres of `a` and `b` touches (the
 /// supercover: both side cells where it passes exactly through a corner), `a` first;
 /// stops early when `visit` returns false. Returns whether the whole line was visited.
@@ -176,6 +209,32 @@ pub fn supercover(a: CellXY, b: CellXY, mut visit: impl FnMut(CellXY) -> bool) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Random lines in a 37 × 23 grid, every direction and length (zero included): the
+    /// indexed walk visits Bresenham's cells, in its order, with its step numbers.
+    #[test]
+    fn the_indexed_line_is_bresenhams() {
+        let (w, h) = (37i32, 23i32);
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move |n: i32| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as i32
+        };
+        for _ in 0..2000 {
+            let a = (next(w), next(h));
+            let b = (next(w), next(h));
+            let mut want = Vec::new();
+            bresenham(a, b, |(c, r), k, n| {
+                want.push(((r * w + c) as usize, k, n));
+                true
+            });
+            let mut got = Vec::new();
+            bresenham_indexed(a, b, w as usize, |i, k, n| got.push((i, k, n)));
+            assert_eq!(got, want, "{a:?} to {b:?}");
+        }
+    }
 
     #[test]
     fn cells_round_trip_and_borders_are_world_aligned() {
