@@ -177,9 +177,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
         if !block.iter().fold(false, |any, &p| any | p) {
             continue;
         }
-        let mut bits = block.chunks(8).enumerate().fold(0u64, |acc, (k, eight)| {
-            acc | (u64::from(pack8(eight)) << (8 * k))
-        });
+        let mut bits = pack64(block);
         while bits != 0 {
             let i = b * 64 + bits.trailing_zeros() as usize;
             bits &= bits - 1;
@@ -492,16 +490,9 @@ impl Blocked {
         self.bits.clear();
         for row in free.chunks(w) {
             for chunk in row.chunks(64) {
-                let mut free_bits = 0u64;
-                for (k, bytes) in chunk.chunks(8).enumerate() {
-                    free_bits |= u64::from(pack8(bytes)) << (8 * k);
-                }
-                let valid = if chunk.len() == 64 {
-                    !0
-                } else {
-                    (1u64 << chunk.len()) - 1
-                };
-                self.bits.push(!free_bits & valid);
+                // Bits past the row's end are no cells: not blocked.
+                let cells = u64::MAX >> (64 - chunk.len());
+                self.bits.push(!pack64(chunk) & cells);
             }
         }
     }
@@ -543,6 +534,13 @@ impl Blocked {
         };
         (g <= limit).then_some(g)
     }
+}
+
+/// Up to 64 flags as the low bits of a word, flag k in bit k.
+fn pack64(flags: &[bool]) -> u64 {
+    flags.chunks(8).enumerate().fold(0, |acc, (k, eight)| {
+        acc | (u64::from(pack8(eight)) << (8 * k))
+    })
 }
 
 /// Up to 8 flags as the low bits of a byte, flag k in bit k: eight at a time by one
