@@ -8,6 +8,8 @@
 //! ([`Footprints::build`]). Both walk a copy of the crop padded by one cell, so that
 //! neighbours are fixed offsets and the rim needs no bounds tests.
 
+use std::sync::{Mutex, PoisonError};
+
 use cmar_msgs::Cell;
 
 use crate::bev::Bev;
@@ -89,6 +91,50 @@ impl Regions {
             out.border.push(border);
         }
         out
+    }
+}
+
+/// The regions of one map state, flooded by whichever thread comes to them first: the
+/// rebuild offers them to the pool ahead of the frontier clusters ([`Self::prefetch`]), and
+/// floods them itself when it needs them and the pool has not begun
+/// ([`Self::take`]). Why: the flood needs only the map, so on a free core it comes off the
+/// rebuild's critical path; a thread that needs them never waits for a job still queued
+/// (so no deadlock when the rebuild runs on a pool thread), only for one already running.
+pub struct SharedRegions<'a> {
+    bev: &'a Bev,
+    slot: Mutex<Slot>,
+}
+
+enum Slot {
+    Pending,
+    Flooded(Regions),
+    Taken,
+}
+
+impl<'a> SharedRegions<'a> {
+    pub fn new(bev: &'a Bev) -> Self {
+        Self {
+            bev,
+            slot: Mutex::new(Slot::Pending),
+        }
+    }
+
+    /// Floods the regions unless another thread has (the lock is held meanwhile).
+    pub fn prefetch(&self) {
+        let mut slot = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        if matches!(*slot, Slot::Pending) {
+            *slot = Slot::Flooded(Regions::flood(self.bev, Crop::of(self.bev)));
+        }
+    }
+
+    /// The regions: the prefetched ones (waiting while they are being flooded), else
+    /// flooded here.
+    pub fn take(&self) -> Regions {
+        let mut slot = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        match std::mem::replace(&mut *slot, Slot::Taken) {
+            Slot::Flooded(regions) => regions,
+            Slot::Pending | Slot::Taken => Regions::flood(self.bev, Crop::of(self.bev)),
+        }
     }
 }
 

@@ -7,6 +7,8 @@ use cmar_msgs::{Cell, Frontier, FrontierKind};
 
 use crate::bev::Bev;
 use crate::grid::CellXY;
+use crate::rowbits::RowBits;
+use crate::voronoi::Crop;
 
 /// Clusters below this many cells (0.3 m at 5 cm) are dropped: a sliver that thin is a
 /// rounding artefact at an obstacle's edge, not an opening worth a decision.
@@ -18,7 +20,6 @@ const MEDOID_CANDIDATES: usize = 256;
 /// on a cell that is not free (its footprint is cleared on odometry, so this is rare).
 const SEED_SEARCH: i32 = 10;
 
-const N4: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 const N8: [(i32, i32); 8] = [
     (1, 0),
     (-1, 0),
@@ -33,10 +34,12 @@ const N8: [(i32, i32); 8] = [
 /// Reusable buffers: a frontier pass allocates nothing once warm.
 #[derive(Debug, Clone, Default)]
 pub struct FrontierScratch {
-    /// Per grid cell: `VISITED` by this pass's flood fill, `FRONTIER`, `CLUSTERED`. One
-    /// byte per cell in one array, cleared each pass: the flood's time is memory traffic,
-    /// and a separate 32-bit visit stamp per cell was four times these bytes again.
+    /// Per grid cell: `FRONTIER`, `CLUSTERED`.
     state: Vec<u8>,
+    /// The map's states as row bitsets, its free runs and the robot's component.
+    rows: RowBits,
+    /// One row's frontier cells, a bit per cell.
+    row_frontier: Vec<u64>,
     queue: Vec<u32>,
     cells: Vec<u32>,
     cluster: Vec<u32>,
@@ -52,41 +55,8 @@ impl FrontierScratch {
 }
 
 /// `FrontierScratch::state` bits.
-const VISITED: u8 = 1;
-const FRONTIER: u8 = 2;
-const CLUSTERED: u8 = 4;
-
-/// A free cell with an unexplored 4-neighbour and no occupied 8-neighbour: cell `i`, at
-/// column `c` and row `r` (given: the flood knows them, and a division per cell showed).
-fn is_frontier(cells: &[Cell], gw: usize, gh: usize, i: usize, (c, r): (usize, usize)) -> bool {
-    if c == 0 || r == 0 || c + 1 == gw || r + 1 == gh {
-        // On the rim of the grid: bounds-checked neighbours.
-        let at = |(dx, dy): (i32, i32)| {
-            let (x, y) = (c as i64 + dx as i64, r as i64 + dy as i64);
-            (x >= 0 && y >= 0 && x < gw as i64 && y < gh as i64)
-                .then(|| cells[y as usize * gw + x as usize])
-        };
-        return N4.iter().any(|&d| at(d) == Some(Cell::Unexplored))
-            && N8.iter().all(|&d| at(d) != Some(Cell::Occupied));
-    }
-    // Most free cells have no unexplored 4-neighbour: test that first.
-    let unexplored = |j: usize| cells[j] == Cell::Unexplored;
-    if !(unexplored(i - 1) || unexplored(i + 1) || unexplored(i - gw) || unexplored(i + gw)) {
-        return false;
-    }
-    [
-        i - gw - 1,
-        i - gw,
-        i - gw + 1,
-        i - 1,
-        i + 1,
-        i + gw - 1,
-        i + gw,
-        i + gw + 1,
-    ]
-    .iter()
-    .all(|&j| cells[j] != Cell::Occupied)
-}
+const FRONTIER: u8 = 1;
+const CLUSTERED: u8 = 2;
 
 fn seed(bev: &Bev, robot: [f64; 2]) -> Option<usize> {
     let geom = bev.geometry();
@@ -159,60 +129,12 @@ pub fn label_clusters(
 pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Cluster> {
     let geom = *bev.geometry();
     s.reset(geom.len());
-    let Some(start) = seed(bev, robot) else {
+    if !frontier_cells(bev, robot, s) {
         return Vec::new();
-    };
+    }
     let at = |xy: CellXY| geom.index_checked(xy);
 
-    // Flood the free component a row span at a time (a stack of span seeds; cells are
-    // read in memory order, which is what makes this fast), noting frontier cells.
-    let cells = bev.cells();
-    let (gw, gh) = (geom.width as usize, geom.height as usize);
-    let free = |i: usize| cells[i] == Cell::Free;
-    let visited = |state: &[u8], i: usize| state[i] & VISITED != 0;
-    s.queue.push(start as u32);
-    while let Some(seed) = s.queue.pop() {
-        let seed = seed as usize;
-        if visited(&s.state, seed) {
-            continue;
-        }
-        let row = seed - seed % gw;
-        let (mut a, mut b) = (seed, seed);
-        while a > row && free(a - 1) && !visited(&s.state, a - 1) {
-            a -= 1;
-        }
-        while b + 1 < row + gw && free(b + 1) && !visited(&s.state, b + 1) {
-            b += 1;
-        }
-        let r = row / gw;
-        for i in a..=b {
-            s.state[i] |= VISITED;
-            if is_frontier(cells, gw, gh, i, (i - row, r)) {
-                s.state[i] |= FRONTIER;
-                s.cells.push(i as u32);
-            }
-        }
-        // Free runs of the rows above and below that touch the span, 8-connected.
-        let (lo, hi) = (a.max(row + 1) - 1 - row, (b + 1).min(row + gw - 1) - row);
-        for other in [r.wrapping_sub(1), r + 1] {
-            if other >= gh {
-                continue;
-            }
-            let base = other * gw;
-            let mut in_run = false;
-            for x in lo..=hi {
-                let j = base + x;
-                let open = free(j) && !visited(&s.state, j);
-                if open && !in_run {
-                    s.queue.push(j as u32);
-                }
-                in_run = open;
-            }
-        }
-    }
-
     // Cluster 8-connected, seeds in row-major order so ids do not depend on the flood.
-    s.cells.sort_unstable();
     let mut found = Vec::new();
     for k in 0..s.cells.len() {
         let seed = s.cells[k] as usize;
@@ -247,6 +169,53 @@ pub fn clusters(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> Vec<Clus
     found
 }
 
+/// Fills `s.cells` (grid indices, row-major) with the frontier cells of the robot's
+/// 8-connected free component and marks them `FRONTIER`; false if there is no free cell
+/// near the robot. The component is walked a free run at a time and each of its rows
+/// tested 64 cells a word (see `rowbits`): a cell-by-cell flood of the free space took
+/// most of a map rebuild's time on the benchmark map.
+fn frontier_cells(bev: &Bev, robot: [f64; 2], s: &mut FrontierScratch) -> bool {
+    let (Some(start), Some(crop)) = (seed(bev, robot), Crop::of(bev)) else {
+        return false;
+    };
+    let geom = *bev.geometry();
+    s.rows.build(bev, crop);
+    let (c, r) = geom.cell_at(start);
+    if !s
+        .rows
+        .mark_component(((c - crop.c0) as usize, (r - crop.r0) as usize))
+    {
+        return false;
+    }
+    let mut row_done = None;
+    for (i, run) in s.rows.runs().iter().enumerate() {
+        if !s.rows.in_component(i) {
+            continue;
+        }
+        let row = run.row as usize;
+        if row_done != Some(row) {
+            s.rows.frontier_row(row, &mut s.row_frontier);
+            row_done = Some(row);
+        }
+        let (a, b) = (run.a as usize, run.b as usize);
+        for k in a / 64..=b / 64 {
+            // Bits a..=b of the row that fall in word k.
+            let lo = if k == a / 64 { a % 64 } else { 0 };
+            let hi = if k == b / 64 { b % 64 } else { 63 };
+            let mask = (u64::MAX << lo) & (u64::MAX >> (63 - hi));
+            let mut bits = s.row_frontier[k] & mask;
+            while bits != 0 {
+                let col = k * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let i = geom.index((crop.c0 + col as i32, crop.r0 + row as i32));
+                s.state[i] |= FRONTIER;
+                s.cells.push(i as u32);
+            }
+        }
+    }
+    true
+}
+
 /// The cluster cell with the least summed distance to the others (ties: lowest index).
 fn medoid(geom: &crate::grid::GridGeometry, cluster: &[u32]) -> usize {
     let xy: Vec<(f64, f64)> = cluster
@@ -266,4 +235,97 @@ fn medoid(geom: &crate::grid::GridGeometry, cluster: &[u32]) -> usize {
         }
     }
     best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::bev::BevConfig;
+
+    const N4: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
+
+    /// The definition, cell by cell: a free cell with an unexplored 4-neighbour and no
+    /// occupied 8-neighbour (cells beyond the grid are neither).
+    fn is_frontier(bev: &Bev, (c, r): CellXY) -> bool {
+        let geom = bev.geometry();
+        let at = |(dc, dr): (i32, i32)| geom.index_checked((c + dc, r + dr)).map(|j| bev.cell(j));
+        at((0, 0)) == Some(Cell::Free)
+            && N4.iter().any(|&d| at(d) == Some(Cell::Unexplored))
+            && N8.iter().all(|&d| at(d) != Some(Cell::Occupied))
+    }
+
+    /// The frontier cells of the free component of `start`, by a plain 8-connected flood.
+    fn by_flood(bev: &Bev, start: usize) -> Vec<u32> {
+        let geom = bev.geometry();
+        let mut seen = vec![false; geom.len()];
+        let (mut stack, mut out) = (vec![start], Vec::new());
+        seen[start] = true;
+        while let Some(i) = stack.pop() {
+            let xy = geom.cell_at(i);
+            if is_frontier(bev, xy) {
+                out.push(i as u32);
+            }
+            for (dc, dr) in N8 {
+                if let Some(j) = geom.index_checked((xy.0 + dc, xy.1 + dr)) {
+                    if !seen[j] && bev.cell(j) == Cell::Free {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    /// Random maps of rectangles of every state on a small grid (so that they reach its
+    /// rim, and the explored box spans several 64-cell words): the row-bitset frontier
+    /// cells are the flood's, from every start.
+    #[test]
+    fn the_run_walk_finds_the_floods_frontier_cells() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for round in 0..60 {
+            let cfg = BevConfig {
+                resolution: 0.05,
+                extent_m: rng.gen_range(2.0..9.0),
+                obstacle_min_z: 0.1,
+                obstacle_max_z: 1.5,
+                max_depth: 5.0,
+                inflation_radius: 0.3,
+            };
+            let mut bev = Bev::new(cfg, [0.0, 0.0]);
+            let g = *bev.geometry();
+            let (w, h) = (g.width as i32, g.height as i32);
+            for _ in 0..rng.gen_range(5..60) {
+                let cell = match rng.gen_range(0..10) {
+                    0..=5 => Cell::Free,
+                    6..=8 => Cell::Occupied,
+                    _ => Cell::Unexplored,
+                };
+                let (c0, r0) = (rng.gen_range(0..w), rng.gen_range(0..h));
+                let (c1, r1) = (c0 + rng.gen_range(0..w / 2), r0 + rng.gen_range(0..h / 2));
+                for r in r0..=r1.min(h - 1) {
+                    for c in c0..=c1.min(w - 1) {
+                        bev.set((c, r), cell);
+                    }
+                }
+            }
+            let mut s = FrontierScratch::default();
+            for _ in 0..5 {
+                let p = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
+                s.reset(g.len());
+                let found = frontier_cells(&bev, p, &mut s);
+                let want = seed(&bev, p).map(|start| by_flood(&bev, start));
+                assert_eq!(found, want.is_some(), "round {round} from {p:?}");
+                assert_eq!(
+                    s.cells,
+                    want.unwrap_or_default(),
+                    "round {round} from {p:?}"
+                );
+            }
+        }
+    }
 }

@@ -17,6 +17,7 @@ pub mod mapper;
 pub mod node;
 pub mod planner;
 pub mod rooms;
+pub mod rowbits;
 pub mod thinning;
 pub mod topology;
 pub mod voronoi;

@@ -22,6 +22,7 @@ use cmar_perception::CameraModel;
 
 use crate::bev::{Bev, BevConfig, FrameStats};
 use crate::error::MapError;
+use crate::footprints::SharedRegions;
 use crate::frontier::{clusters, label_clusters, Cluster, FrontierScratch};
 use crate::planner::{Goal, Planner};
 use crate::rooms::RoomSegmentation;
@@ -247,13 +248,17 @@ impl Mapper {
             &mut self.scratch,
         );
         let mut found = None;
-        // The topology on this thread (see `Topology::build`), the frontier clusters, which
-        // need only the map, in the pool meanwhile.
+        let regions = SharedRegions::new(bev);
+        // The topology on this thread (see `Topology::build`); in the pool meanwhile, what
+        // needs only the map: the unexplored regions, then the frontier clusters.
         let topo = rayon::in_place_scope(|s| {
-            if with_frontiers {
-                s.spawn(|_| found = Some(clusters(bev, from, scratch)));
-            }
-            Topology::build(bev, &places, &doors, mode, graph_scratch)
+            s.spawn(|_| {
+                regions.prefetch();
+                if with_frontiers {
+                    found = Some(clusters(bev, from, scratch));
+                }
+            });
+            Topology::build(bev, &places, &doors, mode, graph_scratch, &regions)
         });
         self.topo = Some(topo);
         self.topo_revision = Some((bev.revision(), self.objects_revision));

@@ -8,9 +8,9 @@ use std::collections::BTreeMap;
 use cmar_msgs::{Cell, Frontier, FrontierKind, GraphEdge, GraphNode, MapRoom, MapTopology};
 
 use crate::bev::Bev;
-use crate::footprints::{Footprints, Regions};
+use crate::footprints::{Footprints, SharedRegions};
 use crate::rooms::{by_constriction, by_doors, distances, RoomSegmentation, Segmentation};
-use crate::voronoi::{build, Crop, GraphScratch, VoronoiGraph};
+use crate::voronoi::{build, GraphScratch, VoronoiGraph};
 
 /// MoMa-LLM: an object is attached to a node within this distance (metres) ...
 pub const OBJECT_NODE_RADIUS_M: f64 = 2.5;
@@ -38,13 +38,15 @@ pub struct Topology {
 
 impl Topology {
     /// The graph of `bev`, its rooms by `mode` (doors: centres of seen door objects), and
-    /// the node of each object.
+    /// the node of each object; `regions` are `bev`'s unexplored regions, which another
+    /// thread may be flooding meanwhile.
     pub fn build(
         bev: &Bev,
         objects: &[ObjectPlace],
         doors: &[[f64; 2]],
         mode: RoomSegmentation,
         scratch: &mut GraphScratch,
+        regions: &SharedRegions<'_>,
     ) -> Self {
         // On the calling thread, which has just integrated the frame and holds the map in
         // its cache: handing the floods to other threads was slower on two cores than doing
@@ -54,12 +56,11 @@ impl Topology {
         let mut object_nodes = Vec::new();
         let (segmentation, footprints) = rayon::in_place_scope(|s| {
             s.spawn(|_| object_nodes = assign_objects(&graph, objects));
-            let regions = Regions::flood(bev, Crop::of(bev));
             let segmentation = match mode {
                 RoomSegmentation::Doors => by_doors(&graph, doors),
                 RoomSegmentation::Constriction => by_constriction(&graph),
             };
-            let footprints = Footprints::build(regions, &graph, &segmentation);
+            let footprints = Footprints::build(regions.take(), &graph, &segmentation);
             (segmentation, footprints)
         });
         let room_centres = centres(&graph, &segmentation);
