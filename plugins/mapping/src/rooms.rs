@@ -124,7 +124,10 @@ pub fn door_integral(p: [f64; 2], q: [f64; 2], len: f64, doors: &[[f64; 2]], sig
     let inv = 1.0 / (2.0 * sigma * sigma);
     let mut sum = 0.0;
     for d in doors {
-        if (d[0] - mid[0]).hypot(d[1] - mid[1]) > reach {
+        let (dx, dy) = (d[0] - mid[0], d[1] - mid[1]);
+        // A cheap rejection of the far doors first (most of them; `hypot` is slow); the
+        // exact test below decides the rest.
+        if dx * dx + dy * dy > 1.001 * reach * reach || dx.hypot(dy) > reach {
             continue;
         }
         for k in 0..steps {

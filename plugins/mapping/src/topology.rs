@@ -10,7 +10,7 @@ use cmar_msgs::{Cell, Frontier, FrontierKind, GraphEdge, GraphNode, MapRoom, Map
 use crate::bev::Bev;
 use crate::footprints::{Footprints, SharedRegions};
 use crate::rooms::{by_constriction, by_doors, distances, RoomSegmentation, Segmentation};
-use crate::voronoi::{build, GraphScratch, VoronoiGraph};
+use crate::voronoi::{build_deferred, set_clearances, GraphScratch, VoronoiGraph};
 
 /// MoMa-LLM: an object is attached to a node within this distance (metres) ...
 pub const OBJECT_NODE_RADIUS_M: f64 = 2.5;
@@ -51,11 +51,20 @@ impl Topology {
         // On the calling thread, which has just integrated the frame and holds the map in
         // its cache: handing the floods to other threads was slower on two cores than doing
         // them here one after another. Only the object nodes, which need nothing but the
-        // graph, are handed to the pool while the rooms and their footprints are found.
-        let graph = build(bev, scratch);
-        let mut object_nodes = Vec::new();
+        // graph, and the node clearances, which need only the map, are handed to the pool
+        // while the rooms and their footprints are found.
+        let (mut graph, clearances) = build_deferred(bev, scratch);
+        // The constriction rooms are cut by clearance: then it is needed first.
+        let deferred = !matches!(mode, RoomSegmentation::Constriction);
+        if !deferred {
+            clearances.fill(&mut graph);
+        }
+        let (mut object_nodes, mut clearance) = (Vec::new(), None);
         let (segmentation, footprints) = rayon::in_place_scope(|s| {
             s.spawn(|_| object_nodes = assign_objects(&graph, objects));
+            if deferred {
+                s.spawn(|_| clearance = Some(clearances.compute()));
+            }
             let segmentation = match mode {
                 RoomSegmentation::Doors => by_doors(&graph, doors),
                 RoomSegmentation::Constriction => by_constriction(&graph),
@@ -63,6 +72,9 @@ impl Topology {
             let footprints = Footprints::build(regions.take(), &graph, &segmentation);
             (segmentation, footprints)
         });
+        if let Some(clearance) = clearance {
+            set_clearances(&mut graph, clearance);
+        }
         let room_centres = centres(&graph, &segmentation);
         Self {
             graph,

@@ -145,8 +145,60 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
 
 /// Builds the sparse graph of `bev`'s explored free space.
 pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
+    let (mut graph, clearances) = build_deferred(bev, s);
+    clearances.fill(&mut graph);
+    graph
+}
+
+/// The nodes' clearances, still to be computed: they need only the map and the node
+/// cells, and only the constriction segmentation reads them, so the rebuild finds them in
+/// the pool while it goes on with the door rooms and the footprints.
+pub struct Clearances<'a> {
+    blocked: &'a Blocked,
+    w: usize,
+    h: usize,
+    resolution: f64,
+    /// Crop index of each node's cell.
+    cells: Vec<usize>,
+}
+
+impl Clearances<'_> {
+    /// Distance to the nearest non-free crop cell of each node (metres; infinite if none).
+    pub fn compute(&self) -> Vec<f64> {
+        self.cells
+            .iter()
+            .map(|&i| {
+                clearance_sq(self.blocked, self.w, self.h, i)
+                    .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * self.resolution)
+            })
+            .collect()
+    }
+
+    /// Writes [`Self::compute`]'s values into `graph`, whose nodes these are.
+    pub fn fill(&self, graph: &mut VoronoiGraph) {
+        set_clearances(graph, self.compute());
+    }
+}
+
+/// Writes one clearance per node, in node order.
+pub fn set_clearances(graph: &mut VoronoiGraph, clearances: Vec<f64>) {
+    debug_assert_eq!(graph.nodes.len(), clearances.len());
+    for (n, c) in graph.nodes.iter_mut().zip(clearances) {
+        n.clearance = c;
+    }
+}
+
+/// As [`build`], with every node's clearance NaN until [`Clearances`] are filled in.
+pub fn build_deferred<'a>(bev: &Bev, s: &'a mut GraphScratch) -> (VoronoiGraph, Clearances<'a>) {
     let Some(crop) = Crop::of(bev) else {
-        return VoronoiGraph::default();
+        let none = Clearances {
+            blocked: &s.blocked,
+            w: 0,
+            h: 0,
+            resolution: bev.geometry().resolution,
+            cells: Vec::new(),
+        };
+        return (VoronoiGraph::default(), none);
     };
     let geom = *bev.geometry();
     let (w, h) = (crop.w, crop.h);
@@ -335,7 +387,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
             .windows(2)
             .map(|p| {
                 let (a, b) = (px_xy(p[0] as usize), px_xy(p[1] as usize));
-                (a.0 - b.0).hypot(a.1 - b.1)
+                pixel_step(a, b)
             })
             .sum()
     };
@@ -364,7 +416,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
         let mut cum = vec![0.0f64; m + 1];
         for j in 1..=m {
             let (a, b) = (px_xy(pts[j - 1]), px_xy(pts[j]));
-            cum[j] = cum[j - 1] + (a.0 - b.0).hypot(a.1 - b.1);
+            cum[j] = cum[j - 1] + pixel_step(a, b);
         }
         let total = cum[m];
         let min_k = if ca == cb { 3 } else { 1 };
@@ -418,6 +470,7 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     }
     let best = (0..nn).max_by(|&a, &b| size[a].cmp(&size[b]).then(b.cmp(&a)));
     let mut graph = VoronoiGraph::default();
+    let mut node_cells = Vec::new();
     if let Some(best) = best {
         s.blocked.build(&s.free, w);
         let mut new_id = vec![u32::MAX; nn];
@@ -427,9 +480,9 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
                 graph.nodes.push(GraphVertex {
                     position: geom.centre_of(cells[i]),
                     cell: cells[i],
-                    clearance: clearance_sq(&s.blocked, w, h, crop_index[i])
-                        .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * res),
+                    clearance: f64::NAN,
                 });
+                node_cells.push(crop_index[i]);
             }
         }
         for &(a, b) in &edge_list {
@@ -442,7 +495,14 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
         }
         graph.edges.sort_by_key(|a| (a.0, a.1));
     }
-    graph
+    let clearances = Clearances {
+        blocked: &s.blocked,
+        w,
+        h,
+        resolution: res,
+        cells: node_cells,
+    };
+    (graph, clearances)
 }
 
 /// Row `r` of the skeleton candidates: free cells whose 4-neighbours are free too (step 2
@@ -533,6 +593,18 @@ impl Blocked {
             (a, b) => a.or(b)?,
         };
         (g <= limit).then_some(g)
+    }
+}
+
+/// Distance between two pixels, most often 8-neighbours: those from a table (1 or √2,
+/// which is what `hypot` gives for them, bit for bit), others by `hypot`, which is slow.
+fn pixel_step(a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (dx, dy) = ((a.0 - b.0).abs(), (a.1 - b.1).abs());
+    match (dx, dy) {
+        (0.0, 0.0) => 0.0,
+        (1.0, 0.0) | (0.0, 1.0) => 1.0,
+        (1.0, 1.0) => std::f64::consts::SQRT_2,
+        _ => dx.hypot(dy),
     }
 }
 
@@ -636,6 +708,17 @@ mod tests {
                     .min()
                     .map(|d| d as u64);
                 assert_eq!(clearance_sq(&blocked, w, h, i), brute, "cell ({c}, {r})");
+            }
+        }
+    }
+
+    #[test]
+    fn pixel_steps_are_hypot_bit_for_bit() {
+        for dx in -3i32..=3 {
+            for dy in -3i32..=3 {
+                let (a, b) = ((5.0, 7.0), (5.0 + dx as f64, 7.0 + dy as f64));
+                let want = (dx as f64).hypot(dy as f64);
+                assert_eq!(pixel_step(a, b).to_bits(), want.to_bits(), "({dx}, {dy})");
             }
         }
     }

@@ -238,6 +238,23 @@ fn the_config_selects_the_segmentation() {
     assert_eq!(topo.segmentation.rooms, 2);
 }
 
+/// The rebuild finds the node clearances in the pool while it cuts the door rooms: the
+/// graph it keeps is the graph the plain build gives, clearances included.
+#[test]
+fn the_rebuild_fills_in_the_clearances() {
+    let mut mapper = Mapper::new(cfg());
+    two_rooms(mapper.bev_or_create([4.0, 2.0]));
+    let want = build(mapper.bev().expect("a map"), &mut GraphScratch::default());
+    let topo = mapper.rebuild_topology().expect("a map");
+    assert!(!topo.graph.nodes.is_empty());
+    assert!(topo
+        .graph
+        .nodes
+        .iter()
+        .all(|n| n.clearance > 0.0 && n.clearance < 2.0));
+    assert_eq!(topo.graph, want);
+}
+
 /// One scratch through a map that grows, changes and shrinks its explored box: every
 /// graph is the graph a fresh scratch builds (the scratch keeps per-cell state between
 /// rebuilds: the thinning's trace and the skeleton's vertex ids).
