@@ -3,7 +3,8 @@
 //! as a set of runs. The frontier extraction works on these. Why: a cell-by-cell flood of
 //! the free space read every free cell and its eight neighbours (3.7 ms of the benchmark
 //! map's rebuild); here whole words of 64 cells are tested at once and the component is
-//! walked a run at a time (0.75 ms).
+//! walked a run at a time (0.75 ms). The packing of cell flags into words is here too,
+//! for the graph's bitsets as well.
 
 use cmar_msgs::Cell;
 
@@ -34,9 +35,32 @@ pub struct RowBits {
     stack: Vec<u32>,
 }
 
-/// Gathers the low bit of each of eight bytes into one byte (byte k to bit k).
-const GATHER: u64 = 0x0102_0408_1020_4080;
 const LOW_BITS: u64 = 0x0101_0101_0101_0101;
+
+/// Bit 0 of each of the eight bytes of `x` (little-endian), byte k to bit k: one
+/// multiplication gathers them into the top byte.
+#[inline]
+fn gather_low_bits(x: u64) -> u8 {
+    ((x & LOW_BITS).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
+}
+
+/// Up to 64 flags as the low bits of a word, flag k in bit k.
+pub(crate) fn pack64(flags: &[bool]) -> u64 {
+    flags.chunks(8).enumerate().fold(0, |acc, (k, eight)| {
+        // A whole eight as one array (the common case), so it loads as one word.
+        let bytes = match <&[bool; 8]>::try_from(eight) {
+            Ok(eight) => eight.map(u8::from),
+            Err(_) => {
+                let mut bytes = [0u8; 8];
+                for (b, &f) in bytes.iter_mut().zip(eight) {
+                    *b = u8::from(f);
+                }
+                bytes
+            }
+        };
+        acc | u64::from(gather_low_bits(u64::from_le_bytes(bytes))) << (8 * k)
+    })
+}
 
 impl RowBits {
     /// The bitsets and free runs of `crop` in `bev`.
@@ -77,10 +101,6 @@ impl RowBits {
             }
         }
         self.row_start.push(self.runs.len() as u32);
-    }
-
-    pub fn crop(&self) -> Option<Crop> {
-        self.crop
     }
 
     pub fn runs(&self) -> &[Run] {
@@ -197,8 +217,8 @@ fn pack_states(cells: &[Cell]) -> (u64, u64) {
             *b = c as u8;
         }
         let x = u64::from_le_bytes(bytes);
-        free |= ((x & LOW_BITS).wrapping_mul(GATHER) >> 56) << (8 * k);
-        occupied |= (((x >> 1) & LOW_BITS).wrapping_mul(GATHER) >> 56) << (8 * k);
+        free |= u64::from(gather_low_bits(x)) << (8 * k);
+        occupied |= u64::from(gather_low_bits(x >> 1)) << (8 * k);
     }
     (free, occupied)
 }
@@ -244,6 +264,18 @@ mod tests {
         let (free, occupied) = pack_states(&cells[64..]);
         assert_eq!(free, 0b0_1001);
         assert_eq!(occupied, 0b1_0010);
+    }
+
+    #[test]
+    fn flags_pack_to_their_bits() {
+        for len in [0usize, 5, 8, 13, 64] {
+            let flags: Vec<bool> = (0..len).map(|k| k % 3 == 0 || k % 7 == 1).collect();
+            let want = flags
+                .iter()
+                .enumerate()
+                .fold(0u64, |acc, (k, &f)| acc | (u64::from(f) << k));
+            assert_eq!(pack64(&flags), want, "{len} flags");
+        }
     }
 
     #[test]

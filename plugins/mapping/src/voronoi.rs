@@ -26,6 +26,7 @@ use cmar_msgs::Cell;
 
 use crate::bev::Bev;
 use crate::grid::{supercover, CellXY, GridGeometry, N8_CCW};
+use crate::rowbits::pack64;
 use crate::thinning::{thin_tracked, ThinScratch};
 
 /// Free cells within this distance (cells) of an obstacle are not skeleton candidates.
@@ -606,29 +607,6 @@ fn pixel_step(a: (f64, f64), b: (f64, f64)) -> f64 {
         (1.0, 1.0) => std::f64::consts::SQRT_2,
         _ => dx.hypot(dy),
     }
-}
-
-/// Up to 64 flags as the low bits of a word, flag k in bit k.
-fn pack64(flags: &[bool]) -> u64 {
-    flags.chunks(8).enumerate().fold(0, |acc, (k, eight)| {
-        acc | (u64::from(pack8(eight)) << (8 * k))
-    })
-}
-
-/// Up to 8 flags as the low bits of a byte, flag k in bit k: eight at a time by one
-/// multiplication, which gathers the low bit of each of the eight bytes into the top byte.
-fn pack8(flags: &[bool]) -> u8 {
-    let bytes = match <&[bool; 8]>::try_from(flags) {
-        Ok(eight) => eight.map(u8::from),
-        Err(_) => {
-            let mut bytes = [0u8; 8];
-            for (b, &f) in bytes.iter_mut().zip(flags) {
-                *b = u8::from(f);
-            }
-            bytes
-        }
-    };
-    (u64::from_le_bytes(bytes).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
 }
 
 /// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
