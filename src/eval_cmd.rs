@@ -46,7 +46,7 @@ pub struct RoomsArgs {
 }
 
 /// Yaw step of the turns on the tour (degrees): the camera's re-render angle.
-const TURN_STEP_DEG: f64 = 10.0;
+pub const TURN_STEP_DEG: f64 = 10.0;
 /// Viewpoints beside a door, this far from its centre on either side (metres).
 const DOOR_STANDOFF_M: f64 = 0.8;
 /// Lattice step when looking for a free spot near a room's centroid (metres).

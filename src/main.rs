@@ -3,6 +3,7 @@
 
 mod bench;
 mod bench_map;
+mod bench_render;
 mod bench_transport;
 mod bridge_cmd;
 mod commonsense_cmd;
@@ -85,6 +86,8 @@ enum BenchCommand {
     /// Mapping: one frame's BEV update, Voronoi rebuild, rooms and frontiers, against the
     /// Python reference.
     Map(bench_map::MapBenchArgs),
+    /// Head camera: frame time on each house's tour, and a checksum of the frames.
+    Render(bench_render::RenderBenchArgs),
     /// Commonsense: embedding latency and receptacle ranking accuracy.
     Commonsense(commonsense_cmd::CommonsenseArgs),
 }
@@ -111,6 +114,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),
         Command::Bench(BenchCommand::Tr(args)) => bench::run(cmar_sim::Task::Tr, &args),
         Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
+        Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
     };
     match result {
