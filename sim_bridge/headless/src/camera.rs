@@ -251,6 +251,7 @@ impl Camera {
         let mut rgb = vec![0u8; 3 * n];
         let mut present = vec![false; geo.labels.len()];
         let mut scratch = geo.grid.scratch();
+        let view = geo.grid.viewpoint(origin);
         for (k, ray) in self.rays.iter().enumerate() {
             let dir = rot * ray;
             // Depth is along the optical axis: the ray's z in the optical frame scales it.
@@ -261,7 +262,7 @@ impl Camera {
                 f32::INFINITY
             };
             let limit = t_max.min(t_floor);
-            let hit = match geo.grid.cast(origin, dir, limit, &mut scratch, k as u32) {
+            let hit = match geo.grid.cast(&view, dir, limit, &mut scratch, k as u32) {
                 Some(h) => Some(h),
                 None if t_floor <= t_max => Some((t_floor, geo.floor_id)),
                 None => None,

@@ -30,34 +30,47 @@ struct Part {
 }
 
 impl Part {
-    /// A ray in the part's frame: a yaw-only rotation keeps lengths, so times carry over.
+    /// A point in the part's frame.
     #[inline]
-    fn to_local(&self, o: &Point3<f32>, d: &Vector3<f32>) -> (Point3<f32>, Vector3<f32>) {
+    fn local_point(&self, o: &Point3<f32>) -> Point3<f32> {
         let (c, s) = (self.cos, self.sin);
         let (rx, ry, rz) = (
             o.x - self.centre.x,
             o.y - self.centre.y,
             o.z - self.centre.z,
         );
-        (
-            Point3::new(c * rx + s * ry, -s * rx + c * ry, rz),
-            Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z),
-        )
+        Point3::new(c * rx + s * ry, -s * rx + c * ry, rz)
+    }
+
+    /// A direction in the part's frame: a yaw-only rotation keeps lengths, so times
+    /// carry over, and keeps z.
+    #[inline]
+    fn local_dir(&self, d: &Vector3<f32>) -> Vector3<f32> {
+        let (c, s) = (self.cos, self.sin);
+        Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z)
     }
 }
 
-/// One axis of parry's slab test: narrows `[tmin, tmax]` to the slab `[lo, hi]` of a
-/// ray starting at `o` with `1 / direction` `inv`; `None` once it is empty.
+/// One axis of parry's slab test: narrows `[tmin, tmax]` to the slab whose offsets from
+/// the ray's origin are `[lo - o, hi - o]`, for `1 / direction` `inv`; `None` once it is
+/// empty.
 #[inline]
-fn slab(tmin: &mut f32, tmax: &mut f32, lo: f32, hi: f32, o: f32, inv: f32) -> Option<()> {
-    let mut near = (lo - o) * inv;
-    let mut far = (hi - o) * inv;
+fn slab(tmin: &mut f32, tmax: &mut f32, offsets: [f32; 2], inv: f32) -> Option<()> {
+    let mut near = offsets[0] * inv;
+    let mut far = offsets[1] * inv;
     if near > far {
         std::mem::swap(&mut near, &mut far);
     }
     *tmin = tmin.max(near);
     *tmax = tmax.min(far);
     (*tmin <= *tmax).then_some(())
+}
+
+/// A frame's camera origin and, per part, the offsets of its three slabs from it in the
+/// part's frame (`[lo - o, hi - o]` for x, y, z): the ray-independent half of the test.
+pub struct Viewpoint {
+    origin: Point3<f32>,
+    offsets: Vec<[[f32; 2]; 3]>,
 }
 
 pub struct BoxGrid {
@@ -147,56 +160,78 @@ impl BoxGrid {
     #[cfg(test)]
     fn hit_part_parry(&self, k: usize, o: &Point3<f32>, d: &Vector3<f32>, max: f32) -> Option<f32> {
         let p = &self.parts[k];
-        let (lo, ld) = p.to_local(o, d);
-        p.shape.cast_local_ray(&Ray::new(lo, ld), max, true)
+        let ray = Ray::new(p.local_point(o), p.local_dir(d));
+        p.shape.cast_local_ray(&ray, max, true)
     }
 
     /// The same slab test as [`Cuboid::cast_local_ray`] (solid): each axis's near and far
     /// times computed by the same float operations, so the same result to the bit. It is
-    /// written out because a ray meets many parts: `1 / d.z` is shared by all of them
-    /// (a yaw keeps the z axis), and z goes first, which rejects most parts (the floor
-    /// and tabletops below the ray, shelves above it) before the rotation is computed.
-    /// The slabs' order does not matter: the entry time is the largest near time, the
-    /// exit the smallest far time, and once entry passes exit it stays past.
+    /// written out because a ray meets many parts and a frame's rays share their origin:
+    /// each part's slab offsets (`lo - o` of every axis, in the part's frame) are computed
+    /// once per frame ([`Viewpoint`]), `1 / d.z` once per ray (a yaw keeps the z axis), and
+    /// z goes first, which rejects most parts (the floor and tabletops below the ray,
+    /// shelves above it) before the direction is rotated. The slabs' order does not
+    /// matter: the entry time is the largest near time, the exit the smallest far time,
+    /// and once entry passes exit it stays past.
     #[inline]
     fn hit_part(
         &self,
         k: usize,
-        o: &Point3<f32>,
+        view: &Viewpoint,
         d: &Vector3<f32>,
         inv_dz: f32,
         max: f32,
     ) -> Option<f32> {
         let p = &self.parts[k];
-        let half = p.shape.half_extents;
+        let off = &view.offsets[k];
         let mut tmin = 0f32;
         let mut tmax = max;
-        let rz = o.z - p.centre.z;
+        // The origin is inside slab i exactly when its offsets have opposite signs:
+        // `lo - o > 0` is `o < lo` and `hi - o < 0` is `o > hi`, to the bit.
         if d.z == 0.0 {
-            if rz < -half.z || rz > half.z {
+            if off[2][0] > 0.0 || off[2][1] < 0.0 {
                 return None;
             }
         } else {
-            slab(&mut tmin, &mut tmax, -half.z, half.z, rz, inv_dz)?;
+            slab(&mut tmin, &mut tmax, off[2], inv_dz)?;
         }
-        let (lo, ld) = p.to_local(o, d);
+        let ld = p.local_dir(d);
         for i in 0..2 {
             if ld[i] == 0.0 {
-                if lo[i] < -half[i] || lo[i] > half[i] {
+                if off[i][0] > 0.0 || off[i][1] < 0.0 {
                     return None;
                 }
             } else {
-                slab(&mut tmin, &mut tmax, -half[i], half[i], lo[i], 1.0 / ld[i])?;
+                slab(&mut tmin, &mut tmax, off[i], 1.0 / ld[i])?;
             }
         }
         Some(tmin)
     }
 
-    /// Nearest hit before `max` along `o + t d`: `(t, instance)`. `seen` is scratch space
-    /// (one stamp per part) reused across rays; `stamp` must differ for every ray.
+    /// Every part's slab offsets seen from `o`: what all of a frame's rays share.
+    pub fn viewpoint(&self, o: Point3<f32>) -> Viewpoint {
+        let offsets = self
+            .parts
+            .iter()
+            .map(|p| {
+                let lo = p.local_point(&o);
+                let h = p.shape.half_extents;
+                [
+                    [-h.x - lo.x, h.x - lo.x],
+                    [-h.y - lo.y, h.y - lo.y],
+                    [-h.z - lo.z, h.z - lo.z],
+                ]
+            })
+            .collect();
+        Viewpoint { origin: o, offsets }
+    }
+
+    /// Nearest hit before `max` along `o + t d`, `o` the viewpoint's origin: `(t,
+    /// instance)`. `seen` is scratch space (one stamp per part) reused across rays; `stamp`
+    /// must differ for every ray.
     pub fn cast(
         &self,
-        o: Point3<f32>,
+        view: &Viewpoint,
         d: Vector3<f32>,
         max: f32,
         seen: &mut [u32],
@@ -205,6 +240,7 @@ impl BoxGrid {
         if self.parts.is_empty() {
             return None;
         }
+        let o = view.origin;
         let (gx, gy) = (o.x - self.origin[0], o.y - self.origin[1]);
         let (w, h) = (self.nx as f32 * CELL, self.ny as f32 * CELL);
         // Clip the ray's XY projection to the grid.
@@ -262,7 +298,7 @@ impl BoxGrid {
                     continue;
                 }
                 seen[k] = stamp;
-                if let Some(t) = self.hit_part(k, &o, &d, inv_dz, best_t) {
+                if let Some(t) = self.hit_part(k, view, &d, inv_dz, best_t) {
                     if t < best_t {
                         best_t = t;
                         best = Some((t, self.parts[k].instance));
@@ -348,7 +384,7 @@ mod tests {
                 rng.gen_range(-0.5..0.5),
             )
             .normalize();
-            let got = grid.cast(o, d, 6.0, &mut scratch, k);
+            let got = grid.cast(&grid.viewpoint(o), d, 6.0, &mut scratch, k);
             let brute = (0..grid.len())
                 .filter_map(|p| {
                     grid.hit_part_parry(p, &o, &d, 6.0)
@@ -393,8 +429,9 @@ mod tests {
             }
             let d = d.normalize();
             let max = rng.gen_range(0.5..8.0);
+            let view = grid.viewpoint(o);
             for p in 0..grid.len() {
-                let ours = grid.hit_part(p, &o, &d, 1.0 / d.z, max);
+                let ours = grid.hit_part(p, &view, &d, 1.0 / d.z, max);
                 let parry = grid.hit_part_parry(p, &o, &d, max);
                 hits += ours.is_some() as usize;
                 assert_eq!(
