@@ -81,6 +81,8 @@ enum BenchCommand {
     Nts(bench::BenchArgs),
     /// Table V: re-find a relocated object, per memory level.
     Tr(bench::BenchArgs),
+    /// Two runs of one suite side by side: identical rows and paired differences per method.
+    Compare(bench::compare::CompareArgs),
     /// Zenoh transport: latency and throughput of raw zenoh and of the cmar executor.
     Transport(bench_transport::TransportArgs),
     /// Mapping: one frame's BEV update, Voronoi rebuild, rooms and frontiers, against the
@@ -113,6 +115,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Ios(args)) => bench::run(cmar_sim::Task::Ios, &args),
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),
         Command::Bench(BenchCommand::Tr(args)) => bench::run(cmar_sim::Task::Tr, &args),
+        Command::Bench(BenchCommand::Compare(args)) => bench::compare::run(&args),
         Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
         Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),

@@ -2,6 +2,7 @@
 //! same seeded episodes under the lockstep executor (rayon over episodes); the summary is
 //! a pure function of the inputs, so the same seed gives byte-identical summaries.
 
+pub mod compare;
 mod report;
 mod stats;
 mod suite;
@@ -14,8 +15,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::episode::{run_lockstep, Outcome};
+use cmar_commonsense::{Accounting, EmbeddedReasoner, OpenAiReasoner, Reasoner};
+use cmar_node::params::CommonsenseParams;
 use cmar_sim::Task;
 pub use report::EpisodeRow;
+use std::sync::Arc;
 pub use suite::{draw, relocation_stayed_in_room};
 
 #[derive(clap::Args, Debug)]
@@ -43,6 +47,86 @@ pub struct BenchArgs {
     pub out: PathBuf,
     #[arg(long, default_value = "config/cmar.toml")]
     pub params: PathBuf,
+    /// Reasoner backend, overriding the parameters' `commonsense.backend`: embedded
+    /// (offline), openai (the configured OpenAI-compatible server) or replay (its recorded
+    /// answers from `commonsense.replay_dir`, offline). A question the LLM path cannot
+    /// answer gets the embedded answer, and the summary counts those.
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+}
+
+/// The reasoner behind every commonsense question of a benchmark run.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    Embedded,
+    Openai,
+    Replay,
+}
+
+impl Backend {
+    /// Sets `commonsense.backend`, and for replay `commonsense.replay` too.
+    pub fn apply(self, c: &mut CommonsenseParams) {
+        let (backend, replay) = match self {
+            Backend::Embedded => ("embedded", None),
+            Backend::Openai => ("openai", None),
+            Backend::Replay => ("openai", Some("replay")),
+        };
+        c.backend = backend.to_string();
+        if let Some(r) = replay {
+            c.replay = r.to_string();
+        }
+    }
+}
+
+/// Where each episode's reasoner comes from. Embedded answers are deterministic and
+/// cheap to share, with one embedding cache for every episode. An LLM backend gets a
+/// reasoner per episode around one shared embedded fallback, so that an episode's
+/// accounting (its tokens, its fallbacks) is its own when episodes run in parallel.
+enum Reasoners {
+    None,
+    Shared(Arc<dyn Reasoner>),
+    PerEpisode {
+        cfg: Box<CommonsenseParams>,
+        fallback: Arc<EmbeddedReasoner>,
+    },
+}
+
+impl Reasoners {
+    fn new(params: &cmar_node::Params) -> Result<Self> {
+        let cfg = &params.commonsense;
+        Ok(match cfg.backend.as_str() {
+            "embedded" => Reasoners::Shared(crate::graphs::build_reasoner(params, None)?),
+            "openai" => Reasoners::PerEpisode {
+                cfg: Box::new(cfg.clone()),
+                fallback: cmar_commonsense::load_embedded(cfg)?,
+            },
+            other => bail!(
+                "commonsense.backend = {other}: the benchmark runs embedded, openai or \
+                 replay (a gateway needs the deployed graph, `cmar up`)"
+            ),
+        })
+    }
+
+    /// The reasoner of one episode of `method` (none if it needs none), and the same
+    /// one again when it is the episode's own, to read its accounting afterwards.
+    #[allow(clippy::type_complexity)] // the pair is read once, right after the call
+    fn for_episode(
+        &self,
+        method: &str,
+    ) -> Result<(Option<Arc<dyn Reasoner>>, Option<Arc<dyn Reasoner>>)> {
+        if !cmar_reasoning::needs_reasoner(method) {
+            return Ok((None, None));
+        }
+        Ok(match self {
+            Reasoners::None => (None, None),
+            Reasoners::Shared(r) => (Some(r.clone()), None),
+            Reasoners::PerEpisode { cfg, fallback } => {
+                let r: Arc<dyn Reasoner> =
+                    Arc::new(OpenAiReasoner::new(cfg, Some(fallback.clone()))?);
+                (Some(r.clone()), Some(r))
+            }
+        })
+    }
 }
 
 /// Methods, in the paper's table order.
@@ -66,17 +150,19 @@ fn needs_llm(method: &str) -> bool {
 }
 
 pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
-    let params = crate::deploy::load_params(&args.params)?;
+    let mut params = crate::deploy::load_params(&args.params)?;
+    if let Some(b) = args.backend {
+        b.apply(&mut params.commonsense);
+    }
     let requested = methods(&args.methods)?;
     let embedded = params.commonsense.backend == "embedded";
     let (skipped, methods): (Vec<String>, Vec<String>) = requested
         .into_iter()
         .partition(|m| embedded && needs_llm(m));
-    // One Reasoner for every episode: answers are deterministic and its embedding cache
-    // is shared.
-    let reasoner = match methods.iter().find(|m| cmar_reasoning::needs_reasoner(m)) {
-        Some(m) => crate::graphs::reasoner_for(m, &params, None)?,
-        None => None,
+    let reasoners = if methods.iter().any(|m| cmar_reasoning::needs_reasoner(m)) {
+        Reasoners::new(&params)?
+    } else {
+        Reasoners::None
     };
     let houses = crate::houses::resolve(&args.houses, &params)?;
     let episodes = suite::suite(
@@ -100,20 +186,20 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         .build()
         .context("starting the worker pool")?;
     let started = Instant::now();
-    let results: Vec<(usize, usize, Result<Outcome>)> = pool.install(|| {
+    type Run = (Outcome, Option<Accounting>);
+    let results: Vec<(usize, usize, Result<Run>)> = pool.install(|| {
         jobs.par_iter()
             .map(|&(m, e)| {
                 let mut p = params.clone();
                 // Seeded planners draw from the episode's own seed.
                 p.planner.seed = episodes[e].episode.seed;
-                let r = run_lockstep(
-                    &p,
-                    &episodes[e].episode,
-                    &methods[m],
-                    reasoner.clone(),
-                    false,
-                )
-                .map(|(o, _)| o);
+                let r = reasoners
+                    .for_episode(&methods[m])
+                    .and_then(|(reasoner, own)| {
+                        let (o, _) =
+                            run_lockstep(&p, &episodes[e].episode, &methods[m], reasoner, false)?;
+                        Ok((o, own.map(|r| r.accounting())))
+                    });
                 bar.inc(1);
                 (m, e, r)
             })
@@ -122,10 +208,24 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let mut rows = Vec::with_capacity(results.len());
+    let mut answers: Option<report::Answers> = None;
     for (m, e, r) in results {
         let ep = &episodes[e];
-        let outcome = r.with_context(|| format!("{} on {}", methods[m], ep.label))?;
+        let (mut outcome, accounting) =
+            r.with_context(|| format!("{} on {}", methods[m], ep.label))?;
+        if let Some(a) = accounting {
+            // This episode's own reasoner: its tokens are this episode's alone.
+            outcome.tokens = a.prompt_tokens + a.completion_tokens;
+            answers.get_or_insert_with(Default::default).add(&a);
+        }
         rows.push(EpisodeRow::new(&methods[m], ep, outcome));
+    }
+    if let Some(a) = answers.as_ref().filter(|a| a.fallbacks > 0) {
+        eprintln!(
+            "warning: {} of {} answers came from the embedded fallback, not the LLM \
+             (summary.md says so)",
+            a.fallbacks, a.decisions
+        );
     }
     // Method, then level, house and seed: the rows of two methods pair up episode by episode.
     rows.sort_by(|a, b| {
@@ -139,14 +239,17 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let task_name = format!("{task:?}").to_lowercase();
-    let mut report = report::Report::new(
-        &task_name,
-        &params.commonsense.backend,
-        &methods,
-        &rows,
-        args.seed,
-    );
+    // Say where a replayed run's answers came from: not from a live server.
+    let backend = match (
+        params.commonsense.backend.as_str(),
+        params.commonsense.replay.as_str(),
+    ) {
+        (b, "replay") => format!("{b} (replayed from {})", params.commonsense.replay_dir),
+        (b, _) => b.to_string(),
+    };
+    let mut report = report::Report::new(&task_name, &backend, &methods, &rows, args.seed);
     report.needs_llm = skipped;
+    report.answers = answers;
     report::write_all(&args.out, &report, &rows, wall)?;
     println!("{}", report.markdown());
     println!(
@@ -157,4 +260,47 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: BenchArgs,
+    }
+
+    fn backend_after(flag: &[&str]) -> (String, String) {
+        let cli = Cli::try_parse_from(["bench"].iter().chain(flag)).unwrap();
+        let mut c = CommonsenseParams {
+            backend: "gateway".into(),
+            ..CommonsenseParams::default()
+        };
+        if let Some(b) = cli.args.backend {
+            b.apply(&mut c);
+        }
+        (c.backend, c.replay)
+    }
+
+    #[test]
+    fn the_backend_flag_overrides_the_parameters() {
+        let pair = |a: &str, b: &str| (a.to_string(), b.to_string());
+        assert_eq!(backend_after(&[]), pair("gateway", "off"));
+        assert_eq!(
+            backend_after(&["--backend", "embedded"]),
+            pair("embedded", "off")
+        );
+        assert_eq!(
+            backend_after(&["--backend", "openai"]),
+            pair("openai", "off")
+        );
+        assert_eq!(
+            backend_after(&["--backend", "replay"]),
+            pair("openai", "replay")
+        );
+        assert!(Cli::try_parse_from(["bench", "--backend", "oracle"]).is_err());
+    }
 }

@@ -236,8 +236,33 @@ pub struct Report {
     /// Methods left out because they need an LLM backend.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub needs_llm: Vec<String>,
+    /// How an LLM backend's answers came about (absent under the embedded backend).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub answers: Option<Answers>,
     #[serde(skip)]
     all: Summary,
+}
+
+/// An LLM run's answers, summed over its episodes' reasoners.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Answers {
+    /// Questions answered.
+    pub decisions: u64,
+    /// Requests sent (retries and re-asks included).
+    pub calls: u64,
+    /// Answers read from the replay cache.
+    pub replay_hits: u64,
+    /// Answers the embedded fallback gave because the LLM path failed.
+    pub fallbacks: u64,
+}
+
+impl Answers {
+    pub fn add(&mut self, a: &cmar_commonsense::Accounting) {
+        self.decisions += a.decisions;
+        self.calls += a.calls;
+        self.replay_hits += a.replay_hits;
+        self.fallbacks += a.fallbacks.len() as u64;
+    }
 }
 
 impl Report {
@@ -271,6 +296,7 @@ impl Report {
             paired: all.paired.clone(),
             levels,
             needs_llm: Vec::new(),
+            answers: None,
             all,
         }
     }
@@ -281,6 +307,15 @@ impl Report {
             self.task.to_uppercase(),
             self.backend
         );
+        if let Some(a) = &self.answers {
+            let _ = writeln!(
+                s,
+                "{} questions answered, {} requests sent, {} answers replayed; **{} \
+                 answered by the embedded fallback** (the numbers are the LLM's only where \
+                 that is 0).\n",
+                a.decisions, a.calls, a.replay_hits, a.fallbacks
+            );
+        }
         let skipped: String = self
             .needs_llm
             .iter()
@@ -381,6 +416,37 @@ mod tests {
             reasoner_calls: 0,
             tokens: 0,
         }
+    }
+
+    #[test]
+    fn an_llm_runs_fallbacks_are_counted_and_shown() {
+        let mut acc = cmar_commonsense::Accounting {
+            decisions: 5,
+            calls: 7,
+            replay_hits: 2,
+            fallbacks: vec!["rank: timeout".into(), "label: bad json".into()],
+            ..Default::default()
+        };
+        let mut answers = Answers::default();
+        answers.add(&acc);
+        acc.fallbacks.clear();
+        answers.add(&acc);
+        let sum = Answers {
+            decisions: 10,
+            calls: 14,
+            replay_hits: 4,
+            fallbacks: 2,
+        };
+        assert_eq!(answers, sum);
+        let mut r = Report::new("ios", "openai", &["greedy".to_string()], &[], 0);
+        // The embedded backend's summaries stay as they were: no line, no field.
+        assert!(!r.markdown().contains("fallback"));
+        assert!(serde_json::to_value(&r).unwrap().get("answers").is_none());
+        r.answers = Some(answers);
+        assert!(r
+            .markdown()
+            .contains("**2 answered by the embedded fallback**"));
+        assert_eq!(serde_json::to_value(&r).unwrap()["answers"]["fallbacks"], 2);
     }
 
     #[test]
