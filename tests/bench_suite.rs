@@ -73,3 +73,76 @@ fn tempfile_dir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).expect("a temp dir");
     dir
 }
+
+#[test]
+fn a_replayed_run_without_recordings_says_every_answer_was_the_fallbacks() {
+    let dir = tempfile_dir("bench-replay");
+    // An empty replay cache: the LLM path has nothing to answer with.
+    let cache = dir.join("llm-replay");
+    std::fs::create_dir_all(&cache).expect("the cache dir");
+    let params = dir.join("params.toml");
+    std::fs::write(
+        &params,
+        format!(
+            "[commonsense]\nreplay_dir = {:?}\n",
+            cache.display().to_string()
+        ),
+    )
+    .expect("params written");
+    let out = dir.join("out");
+    let done = Command::new(env!("CARGO_BIN_EXE_cmar"))
+        .current_dir(common::repo())
+        .args([
+            "bench",
+            "ios",
+            "--houses",
+            "config/scenes/fixture_house.json",
+        ])
+        .args([
+            "--episodes",
+            "2",
+            "--methods",
+            "greedy,moma-llm",
+            "--jobs",
+            "2",
+        ])
+        .args(["--backend", "replay", "--params"])
+        .arg(&params)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("cmar runs");
+    assert!(
+        done.status.success(),
+        "cmar bench failed:\n{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("summary.json")).expect("summary.json is written"),
+    )
+    .expect("summary.json parses");
+    assert!(
+        json["backend"]
+            .as_str()
+            .unwrap()
+            .starts_with("openai (replayed from"),
+        "{json}"
+    );
+    let answers = &json["answers"];
+    let decisions = answers["decisions"].as_u64().expect("decisions counted");
+    assert!(decisions > 0, "{answers}");
+    assert_eq!(answers["fallbacks"].as_u64(), Some(decisions), "{answers}");
+    assert_eq!(answers["replay_hits"].as_u64(), Some(0), "{answers}");
+    let md = std::fs::read_to_string(out.join("summary.md")).expect("summary.md is written");
+    assert!(
+        md.contains(&format!(
+            "**{decisions} answered by the embedded fallback**"
+        )),
+        "{md}"
+    );
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(
+        stderr.contains("came from the embedded fallback"),
+        "{stderr}"
+    );
+}
