@@ -3,10 +3,13 @@
 
 mod common;
 
+use std::ffi::OsStr;
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Output};
 
-fn bench(out: &Path, methods: &str) {
+/// Runs `cmar bench ios` on the fixture house with `args` after the common ones, and
+/// checks that it succeeded.
+fn bench_ios(args: &[&OsStr]) -> Output {
     let done = Command::new(env!("CARGO_BIN_EXE_cmar"))
         .current_dir(common::repo())
         .args([
@@ -14,17 +17,9 @@ fn bench(out: &Path, methods: &str) {
             "ios",
             "--houses",
             "config/scenes/fixture_house.json",
-            "--episodes",
-            "2",
-            "--methods",
-            methods,
-            "--jobs",
-            "2",
-            "--seed",
-            "3",
-            "--out",
         ])
-        .arg(out)
+        .args(["--episodes", "2", "--jobs", "2"])
+        .args(args)
         .output()
         .expect("cmar runs");
     assert!(
@@ -32,6 +27,18 @@ fn bench(out: &Path, methods: &str) {
         "cmar bench failed:\n{}",
         String::from_utf8_lossy(&done.stderr)
     );
+    done
+}
+
+fn bench(out: &Path, methods: &str) {
+    bench_ios(&[
+        "--methods".as_ref(),
+        methods.as_ref(),
+        "--seed".as_ref(),
+        "3".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
 }
 
 #[test]
@@ -90,33 +97,16 @@ fn a_replayed_run_without_recordings_says_every_answer_was_the_fallbacks() {
     )
     .expect("params written");
     let out = dir.join("out");
-    let done = Command::new(env!("CARGO_BIN_EXE_cmar"))
-        .current_dir(common::repo())
-        .args([
-            "bench",
-            "ios",
-            "--houses",
-            "config/scenes/fixture_house.json",
-        ])
-        .args([
-            "--episodes",
-            "2",
-            "--methods",
-            "greedy,moma-llm",
-            "--jobs",
-            "2",
-        ])
-        .args(["--backend", "replay", "--params"])
-        .arg(&params)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("cmar runs");
-    assert!(
-        done.status.success(),
-        "cmar bench failed:\n{}",
-        String::from_utf8_lossy(&done.stderr)
-    );
+    let done = bench_ios(&[
+        "--methods".as_ref(),
+        "greedy,moma-llm".as_ref(),
+        "--backend".as_ref(),
+        "replay".as_ref(),
+        "--params".as_ref(),
+        params.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
     let json: serde_json::Value = serde_json::from_slice(
         &std::fs::read(out.join("summary.json")).expect("summary.json is written"),
     )
