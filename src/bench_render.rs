@@ -12,7 +12,7 @@ use cmar_node::Params;
 use cmar_sim::camera::{Camera, Geometry};
 use cmar_sim::World;
 
-use crate::eval_cmd::{tour_viewpoints, TURN_STEP_DEG};
+use crate::eval_cmd::tour_poses;
 use crate::houses;
 
 #[derive(clap::Args, Debug)]
@@ -43,7 +43,6 @@ pub fn run(args: &RenderBenchArgs) -> Result<()> {
     let params = Params::load(&args.params)?;
     let scenes = houses::resolve(&args.houses, &params)?;
     let camera = Camera::new(&params.camera);
-    let steps = (360.0 / TURN_STEP_DEG).round() as usize;
     let mut times = Vec::new();
     let mut sum = Fnv(0xcbf2_9ce4_8422_2325);
     let mut rays = 0usize;
@@ -51,34 +50,25 @@ pub fn run(args: &RenderBenchArgs) -> Result<()> {
         let name = scene.name.clone();
         let world = World::new(scene, Pose2::default(), &params.fetch, &params.sim);
         let geo = Geometry::build(&world);
-        let spots = tour_viewpoints(&world);
-        let mut frames = 0usize;
+        let poses = tour_poses(&world);
         for round in 0..args.repeat.max(1) {
-            for p in &spots {
-                for k in 0..steps {
-                    let pose = Pose2 {
-                        x: p[0],
-                        y: p[1],
-                        yaw: (k as f64 * TURN_STEP_DEG).to_radians(),
-                    };
-                    let t0 = Instant::now();
-                    let frame = camera.render(&geo, pose, 0, 0.0);
-                    times.push(t0.elapsed().as_secs_f64() * 1e3);
-                    rays += frame.depth.len();
-                    frames += 1;
-                    if round == 0 {
-                        for (d, s) in frame.depth.iter().zip(&frame.segmentation) {
-                            sum.feed(&d.to_bits().to_le_bytes());
-                            sum.feed(&s.to_le_bytes());
-                        }
+            for &pose in &poses {
+                let t0 = Instant::now();
+                let frame = camera.render(&geo, pose, 0, 0.0);
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+                rays += frame.depth.len();
+                if round == 0 {
+                    for (d, s) in frame.depth.iter().zip(&frame.segmentation) {
+                        sum.feed(&d.to_bits().to_le_bytes());
+                        sum.feed(&s.to_le_bytes());
                     }
                 }
             }
         }
         println!(
-            "{name}: {} boxes, {} spots, {frames} frames",
+            "{name}: {} boxes, {} frames a tour",
             geo.boxes(),
-            spots.len()
+            poses.len()
         );
     }
     let total: f64 = times.iter().sum();

@@ -46,11 +46,26 @@ pub struct RoomsArgs {
 }
 
 /// Yaw step of the turns on the tour (degrees): the camera's re-render angle.
-pub const TURN_STEP_DEG: f64 = 10.0;
+const TURN_STEP_DEG: f64 = 10.0;
 /// Viewpoints beside a door, this far from its centre on either side (metres).
 const DOOR_STANDOFF_M: f64 = 0.8;
 /// Lattice step when looking for a free spot near a room's centroid (metres).
 const SPOT_STEP_M: f64 = 0.2;
+
+/// The tour's camera poses: a full turn in `TURN_STEP_DEG` steps at each viewpoint.
+pub fn tour_poses(world: &World) -> Vec<Pose2> {
+    let steps = (360.0 / TURN_STEP_DEG).round() as usize;
+    tour_viewpoints(world)
+        .into_iter()
+        .flat_map(|p| {
+            (0..steps).map(move |k| Pose2 {
+                x: p[0],
+                y: p[1],
+                yaw: (k as f64 * TURN_STEP_DEG).to_radians(),
+            })
+        })
+        .collect()
+}
 
 /// Where the tour stops: each room's free spot nearest its centroid, then both sides of
 /// each door; only spots where the base does not collide.
@@ -145,29 +160,21 @@ pub fn map_by_tour(
     let geo = Geometry::build(&world);
     let camera = Camera::new(&params.camera);
     let mut perception = Perception::new(SeenRule::from_params(&params.camera));
-    let steps = (360.0 / TURN_STEP_DEG).round() as usize;
     let mut seq = 0u64;
-    for p in tour_viewpoints(&world) {
-        for k in 0..steps {
-            let pose = Pose2 {
-                x: p[0],
-                y: p[1],
-                yaw: (k as f64 * TURN_STEP_DEG).to_radians(),
-            };
-            let frame = camera.render(&geo, pose, seq, seq as f64 * params.sim.dt);
-            seq += 1;
-            let objects = perception
-                .observe_frame(&frame, Some(pose))
-                .with_context(|| format!("perceiving frame {seq}"))?;
-            step(
-                mapper,
-                &TourFrame {
-                    frame: &frame,
-                    pose,
-                    objects: &objects,
-                },
-            )?;
-        }
+    for pose in tour_poses(&world) {
+        let frame = camera.render(&geo, pose, seq, seq as f64 * params.sim.dt);
+        seq += 1;
+        let objects = perception
+            .observe_frame(&frame, Some(pose))
+            .with_context(|| format!("perceiving frame {seq}"))?;
+        step(
+            mapper,
+            &TourFrame {
+                frame: &frame,
+                pose,
+                objects: &objects,
+            },
+        )?;
     }
     Ok(seq as usize)
 }

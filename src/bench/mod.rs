@@ -107,25 +107,23 @@ impl Reasoners {
         })
     }
 
-    /// The reasoner of one episode of `method` (none if it needs none), and the same
-    /// one again when it is the episode's own, to read its accounting afterwards.
-    #[allow(clippy::type_complexity)] // the pair is read once, right after the call
-    fn for_episode(
-        &self,
-        method: &str,
-    ) -> Result<(Option<Arc<dyn Reasoner>>, Option<Arc<dyn Reasoner>>)> {
+    /// The reasoner of one episode of `method`, none if it needs none.
+    fn for_episode(&self, method: &str) -> Result<Option<Arc<dyn Reasoner>>> {
         if !cmar_reasoning::needs_reasoner(method) {
-            return Ok((None, None));
+            return Ok(None);
         }
         Ok(match self {
-            Reasoners::None => (None, None),
-            Reasoners::Shared(r) => (Some(r.clone()), None),
+            Reasoners::None => None,
+            Reasoners::Shared(r) => Some(r.clone()),
             Reasoners::PerEpisode { cfg, fallback } => {
-                let r: Arc<dyn Reasoner> =
-                    Arc::new(OpenAiReasoner::new(cfg, Some(fallback.clone()))?);
-                (Some(r.clone()), Some(r))
+                Some(Arc::new(OpenAiReasoner::new(cfg, Some(fallback.clone()))?))
             }
         })
+    }
+
+    /// Whether an episode's reasoner is its own, so its accounting is the episode's.
+    fn per_episode(&self) -> bool {
+        matches!(self, Reasoners::PerEpisode { .. })
     }
 }
 
@@ -193,13 +191,12 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
                 let mut p = params.clone();
                 // Seeded planners draw from the episode's own seed.
                 p.planner.seed = episodes[e].episode.seed;
-                let r = reasoners
-                    .for_episode(&methods[m])
-                    .and_then(|(reasoner, own)| {
-                        let (o, _) =
-                            run_lockstep(&p, &episodes[e].episode, &methods[m], reasoner, false)?;
-                        Ok((o, own.map(|r| r.accounting())))
-                    });
+                let r = reasoners.for_episode(&methods[m]).and_then(|reasoner| {
+                    let own = reasoner.clone().filter(|_| reasoners.per_episode());
+                    let (o, _) =
+                        run_lockstep(&p, &episodes[e].episode, &methods[m], reasoner, false)?;
+                    Ok((o, own.map(|r| r.accounting())))
+                });
                 bar.inc(1);
                 (m, e, r)
             })
@@ -211,11 +208,10 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     let mut answers: Option<report::Answers> = None;
     for (m, e, r) in results {
         let ep = &episodes[e];
-        let (mut outcome, accounting) =
-            r.with_context(|| format!("{} on {}", methods[m], ep.label))?;
+        // An episode's own reasoner (LLM runs): the planner's token count, already in the
+        // outcome, is this episode's alone, and its answers add up to the run's.
+        let (outcome, accounting) = r.with_context(|| format!("{} on {}", methods[m], ep.label))?;
         if let Some(a) = accounting {
-            // This episode's own reasoner: its tokens are this episode's alone.
-            outcome.tokens = a.prompt_tokens + a.completion_tokens;
             answers.get_or_insert_with(Default::default).add(&a);
         }
         rows.push(EpisodeRow::new(&methods[m], ep, outcome));
