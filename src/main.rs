@@ -2,6 +2,7 @@
 //! lives in a library crate (runtime/, plugins/, sim_bridge/).
 
 mod bench;
+mod bench_fuzz;
 mod bench_map;
 mod bench_render;
 mod bench_transport;
@@ -92,6 +93,8 @@ enum BenchCommand {
     Render(bench_render::RenderBenchArgs),
     /// Commonsense: embedding latency and receptacle ranking accuracy.
     Commonsense(commonsense_cmd::CommonsenseArgs),
+    /// Decoders and parsers under seeded mutations: panics, aborts, the slowest decode.
+    Fuzz(bench_fuzz::FuzzArgs),
 }
 
 fn main() -> ExitCode {
@@ -119,6 +122,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
         Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
+        Command::Bench(BenchCommand::Fuzz(args)) => bench_fuzz::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -181,6 +181,24 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
             .put_raw(&key, &wrong_enc.to_string(), wrong_bytes.clone())
             .unwrap();
     }
+    // A tick marker that speaks for another node (every node listens to all markers).
+    let forged = Stamped {
+        tick: u64::MAX / 2,
+        seq: 0,
+        source: "fuzzer".into(),
+        msg: Msg::TickDone(cmar_msgs::TickDone {
+            node: "relay".into(),
+            counts: Vec::new(),
+        }),
+    };
+    let (forged_enc, forged_bytes) = codec::encode(&forged, Format::Bincode).unwrap();
+    observer
+        .put_raw(
+            &keys.tick("relay").unwrap(),
+            &forged_enc.to_string(),
+            forged_bytes,
+        )
+        .unwrap();
     // A good pulse, in JSON as a non-Rust peer would send it, still goes through.
     let good = Msg::Blob(Blob {
         bytes: cmar_node::diag::pulse_payload(7, 16),
@@ -212,9 +230,9 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
     for h in handles {
         let r = h.stop().unwrap();
         if r.node != "pulse" {
-            assert_eq!(r.dropped_payloads, 3, "{}: {:?}", r.node, r.dropped_per_key);
+            assert_eq!(r.dropped_payloads, 4, "{}: {:?}", r.node, r.dropped_per_key);
         }
         dropped += r.dropped_payloads;
     }
-    assert_eq!(dropped, 9);
+    assert_eq!(dropped, 12);
 }

@@ -2,15 +2,29 @@
 //! body, in bincode's legacy layout (fixed-width little-endian, the layout the Python
 //! bridge mirrors) or in JSON. The encoding string names format, schema and version:
 //! `application/bincode;cmar.Odometry/1` or `application/json;cmar.Odometry/1`.
+//!
+//! Decoding is bounded by the payload: bincode's limit is the payload's own length, so a
+//! length prefix is checked against the bytes that are left before anything is
+//! allocated (a forged `u64::MAX` string length costs nothing), JSON is held to the same
+//! size and to serde_json's nesting limit, and a body that decodes must then pass its
+//! schema's invariants (`validate`). A payload from the network can be refused; it can
+//! never take a node down.
 
 use std::sync::Arc;
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use bincode::Options;
+
 use crate::keys::Schema;
 use crate::msg::{Msg, Stamped};
 use crate::types::*;
+use crate::validate;
+
+/// No payload of the contract is larger (a 4K camera frame is about 150 MiB raw; the
+/// Fetch's head camera sends 3.4 MiB). Larger payloads are refused unread.
+pub const MAX_PAYLOAD_BYTES: usize = 256 << 20;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
@@ -87,12 +101,20 @@ pub enum CodecError {
     },
     #[error("payload does not decode as {schema}: {reason}")]
     Body { schema: String, reason: String },
+    #[error("{schema} payload breaks the schema: {reason}")]
+    Invalid { schema: String, reason: String },
+    #[error("payload of {bytes} bytes is over the {limit}-byte limit")]
+    TooLarge { bytes: usize, limit: usize },
     #[error("cannot encode {schema}: {reason}")]
     Encode { schema: String, reason: String },
 }
 
-fn bincode_config() -> impl bincode::config::Config {
-    bincode::config::legacy()
+/// bincode's fixed-width little-endian layout (bincode 1's default serde layout, which
+/// the Python bridge mirrors).
+fn bincode_options() -> impl Options {
+    bincode::DefaultOptions::new()
+        .with_fixint_encoding()
+        .with_little_endian()
 }
 
 #[derive(Serialize)]
@@ -123,9 +145,9 @@ fn enc<T: Serialize>(s: &Stamped, body: &T, format: Format) -> Result<Vec<u8>, C
         reason: e,
     };
     match format {
-        Format::Bincode => {
-            bincode::serde::encode_to_vec(&wire, bincode_config()).map_err(|e| err(e.to_string()))
-        }
+        Format::Bincode => bincode_options()
+            .serialize(&wire)
+            .map_err(|e| err(e.to_string())),
         Format::Json => serde_json::to_vec(&wire).map_err(|e| err(e.to_string())),
     }
 }
@@ -168,24 +190,24 @@ fn dec<T: DeserializeOwned>(
         reason,
     };
     let wire: WireIn<T> = match enc.format {
-        Format::Bincode => {
-            let (wire, used) = bincode::serde::decode_from_slice(bytes, bincode_config())
-                .map_err(|e| err(e.to_string()))?;
-            if used != bytes.len() {
-                return Err(err(format!(
-                    "{} trailing bytes after the message",
-                    bytes.len() - used
-                )));
-            }
-            wire
-        }
+        // The limit is the payload itself: every length is checked against what is left.
+        Format::Bincode => bincode_options()
+            .with_limit(bytes.len() as u64)
+            .reject_trailing_bytes()
+            .deserialize(bytes)
+            .map_err(|e| err(e.to_string()))?,
         Format::Json => serde_json::from_slice(bytes).map_err(|e| err(e.to_string()))?,
     };
+    let msg = wrap(wire.body);
+    validate::check(&msg).map_err(|reason| CodecError::Invalid {
+        schema: enc.schema.to_string(),
+        reason,
+    })?;
     Ok(Stamped {
         tick: wire.tick,
         seq: wire.seq,
         source: wire.source,
-        msg: wrap(wire.body),
+        msg,
     })
 }
 
@@ -197,6 +219,12 @@ pub fn decode(
     expected: Option<Schema>,
 ) -> Result<Stamped, CodecError> {
     let enc = WireEncoding::parse(encoding)?;
+    if bytes.len() > MAX_PAYLOAD_BYTES {
+        return Err(CodecError::TooLarge {
+            bytes: bytes.len(),
+            limit: MAX_PAYLOAD_BYTES,
+        });
+    }
     if let Some(expected) = expected {
         if expected != enc.schema {
             return Err(CodecError::WrongSchema {

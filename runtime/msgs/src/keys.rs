@@ -275,6 +275,15 @@ impl Keys {
         rest.strip_prefix(kind)?.strip_prefix('/')
     }
 
+    /// Every fixed key of this robot (not `tick/*`, `diag/*`, `alive/*` or the
+    /// queryables) with the schema its payloads carry.
+    pub fn topics(&self) -> Vec<(String, Schema)> {
+        TOPICS
+            .iter()
+            .map(|(suffix, schema)| (format!("{}/{suffix}", self.root), *schema))
+            .collect()
+    }
+
     /// The schema that payloads published on `key` must carry, if `key` is in the contract.
     pub fn schema_of(&self, key: &str) -> Option<Schema> {
         let rest = key.strip_prefix(self.root.as_str())?.strip_prefix('/')?;

@@ -3,10 +3,13 @@
 //! stay quick to build and test.
 
 pub mod codec;
+pub mod fuzz;
 pub mod geometry;
 pub mod keys;
 pub mod msg;
+pub mod samples;
 pub mod types;
+pub mod validate;
 
 pub use codec::{decode, encode, CodecError, Format, WireEncoding};
 pub use geometry::{Aabb3, Pose2, Pose3};

@@ -377,6 +377,24 @@ impl Params {
                 return Err(format!("{field}: must be a positive number, got {v}"));
             }
         }
+        for (field, v, limit) in [
+            (
+                "fetch.max_linear",
+                self.fetch.max_linear,
+                cmar_msgs::validate::MAX_LINEAR_SPEED,
+            ),
+            (
+                "fetch.max_angular",
+                self.fetch.max_angular,
+                cmar_msgs::validate::MAX_ANGULAR_SPEED,
+            ),
+        ] {
+            if v > limit {
+                return Err(format!(
+                    "{field}: {v} is over the Fetch base's limit of {limit}"
+                ));
+            }
+        }
         if self.camera.width == 0 || self.camera.height == 0 {
             return Err("camera.width, camera.height: must be at least 1 pixel".into());
         }

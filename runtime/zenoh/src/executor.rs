@@ -23,6 +23,12 @@ use zenoh::{Session, Wait};
 use crate::scheduler::{Clock, TickScheduler};
 use crate::wire::{to_wire, RejectLog};
 
+/// How far ahead of a node's next tick a graph member's message may be under the
+/// simulated clock, whose feedback loop keeps nodes within a few ticks of each other.
+/// (On wall-clock ticks nothing waits for markers, and a node restarted mid-run starts
+/// again from 0 while its peers go on, so no window applies.)
+pub const TICK_WINDOW: u64 = 1 << 20;
+
 /// Knobs of one node's run.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -355,6 +361,10 @@ impl Shell {
                 else {
                     return;
                 };
+                if let Err(reason) = self.plausible(&key, &stamped) {
+                    self.rejects.reject(&self.name, &key, &reason);
+                    return;
+                }
                 if !matches!(stamped.msg, Msg::TickDone(_))
                     && !self.scheduler.wants(&self.graph, &key)
                 {
@@ -378,6 +388,30 @@ impl Shell {
                 }
             }
         }
+    }
+
+    /// Envelope checks a schema cannot make: a tick marker speaks for the node its key
+    /// names, and a graph member's tick lies within `TICK_WINDOW` of this node's. A forged
+    /// far-future marker would otherwise tell the scheduler every earlier tick was lost.
+    fn plausible(&self, key: &str, s: &Stamped) -> Result<(), String> {
+        if let Msg::TickDone(done) = &s.msg {
+            let named = self.keys.node_of(key, "tick");
+            if named != Some(s.source.as_str()) || done.node != s.source {
+                return Err(format!(
+                    "tick marker from {:?} for node {:?} on another node's key",
+                    s.source, done.node
+                ));
+            }
+        }
+        let next = self.scheduler.next_tick();
+        let simulated = self.options.clock == Clock::Simulated;
+        if simulated && self.graph.index_of(&s.source).is_some() && s.tick > next + TICK_WINDOW {
+            return Err(format!(
+                "tick {} is more than {TICK_WINDOW} ahead of this node's {next}",
+                s.tick
+            ));
+        }
+        Ok(())
     }
 
     fn accept_query(&mut self, query: Query) {

@@ -33,18 +33,22 @@ impl RejectLog {
         match codec::decode(encoding, bytes, keys.schema_of(key)) {
             Ok(s) => Some(s),
             Err(e) => {
-                let n = self.per_key.entry(key.to_string()).or_insert(0);
-                if *n == 0 {
-                    warn!(
-                        node,
-                        key,
-                        "dropping payload: {e} (further drops on this key are counted silently)"
-                    );
-                }
-                *n += 1;
+                self.reject(node, key, &e.to_string());
                 None
             }
         }
+    }
+
+    /// Counts a payload dropped on `key` for `reason`, logging the first one per key.
+    pub fn reject(&mut self, node: &str, key: &str, reason: &str) {
+        let n = self.per_key.entry(key.to_string()).or_insert(0);
+        if *n == 0 {
+            warn!(
+                node,
+                key, "dropping payload: {reason} (further drops on this key are counted silently)"
+            );
+        }
+        *n += 1;
     }
 
     pub fn total(&self) -> u64 {

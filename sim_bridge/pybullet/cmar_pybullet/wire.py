@@ -193,6 +193,15 @@ class _Reader:
     def fixed(self, fmt: str):
         return struct.unpack(fmt, self.take(struct.calcsize(fmt)))[0]
 
+    def count(self, min_size: int = 1) -> int:
+        """A length prefix, refused unless that many elements of at least `min_size`
+        bytes fit in what is left (so nothing is allocated for a forged length)."""
+        n = self.fixed("<Q")
+        left = len(self.data) - self.at
+        if n * min_size > left:
+            raise WireError(f"length {n} at byte {self.at - 8} is more than the {left} bytes left")
+        return n
+
 
 def _read(t, r: _Reader):
     if isinstance(t, str):
@@ -204,7 +213,7 @@ def _read(t, r: _Reader):
                 raise WireError(f"bool byte {b}")
             return b == 1
         if t in ("str", "bytes"):
-            n = r.fixed("<Q")
+            n = r.count()
             b = bytes(r.take(n))
             if t == "bytes":
                 return b
@@ -215,11 +224,12 @@ def _read(t, r: _Reader):
         raise WireError(f"unknown primitive {t}")
     kind = t[0]
     if kind == "vec":
-        n = r.fixed("<Q")
         inner = t[1]
         if isinstance(inner, str) and inner in _NUMPY and inner != "u8":
             dt = np.dtype(_NUMPY[inner])
+            n = r.count(dt.itemsize)
             return np.frombuffer(bytes(r.take(n * dt.itemsize)), dtype=dt)
+        n = r.count()
         return [_read(inner, r) for _ in range(n)]
     if kind == "opt":
         tag = r.take(1)[0]
@@ -351,6 +361,10 @@ def encode(schema: str, tick: int, seq: int, source: str, body, fmt: str = "binc
     raise WireError(f"unknown format {fmt}")
 
 
+# The Rust codec's limit (`codec::MAX_PAYLOAD_BYTES`).
+MAX_PAYLOAD_BYTES = 256 << 20
+
+
 def decode(encoding: str, payload: bytes, expected: str | None = None) -> dict:
     """Decodes a payload into `{tick, seq, source, schema, body}`. `expected` is the schema
     the key's contract names: another schema is refused before the bytes are read."""
@@ -359,6 +373,8 @@ def decode(encoding: str, payload: bytes, expected: str | None = None) -> dict:
         raise WireError(f"schema cmar.{schema} where the contract says cmar.{expected}")
     t = SCHEMAS[schema]
     if fmt == "bincode":
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            raise WireError(f"payload of {len(payload)} bytes is over the {MAX_PAYLOAD_BYTES}-byte limit")
         r = _Reader(payload)
         tick = r.fixed("<Q")
         seq = r.fixed("<Q")
@@ -367,10 +383,13 @@ def decode(encoding: str, payload: bytes, expected: str | None = None) -> dict:
         if r.at != len(payload):
             raise WireError(f"{len(payload) - r.at} trailing bytes after the message")
     else:
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            raise WireError(f"payload of {len(payload)} bytes is over the {MAX_PAYLOAD_BYTES}-byte limit")
         try:
             doc = json.loads(payload)
             tick, seq, source = int(doc["tick"]), int(doc["seq"]), str(doc["source"])
             body = _from_json(t, doc["body"])
-        except (KeyError, TypeError, json.JSONDecodeError) as e:
+        # RecursionError: nesting deeper than the interpreter's stack (serde_json stops at 128).
+        except (KeyError, TypeError, ValueError, IndexError, RecursionError) as e:
             raise WireError(f"payload does not decode as cmar.{schema}: {e}") from e
     return {"tick": tick, "seq": seq, "source": source, "schema": schema, "body": body}

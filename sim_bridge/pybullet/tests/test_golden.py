@@ -171,3 +171,41 @@ def test_bad_payloads_are_refused():
         wire.decode("application/bincode;cmar.CmdVel/9", payload)
     with pytest.raises(wire.WireError):
         wire.decode("text/plain", payload)
+
+
+@pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
+def test_forged_lengths_and_random_bytes_are_refused_not_allocated(name, schema, tick, seq, source, body):
+    """Every 8-byte window of a golden payload set to a huge count, every truncation, and
+    random bytes: each decodes or raises WireError, never anything else (nor a MemoryError)."""
+    import random
+
+    golden = (GOLDEN / f"{name}.bin").read_bytes()
+    enc = wire.encoding_string(schema)
+    for i in range(0, len(golden) - 7):
+        for forged in (2**64 - 1, len(golden) - i + 1):
+            b = bytearray(golden)
+            b[i : i + 8] = forged.to_bytes(8, "little")
+            try:
+                wire.decode(enc, bytes(b), expected=schema)
+            except wire.WireError:
+                pass
+    b = bytearray(golden)
+    b[16:24] = (2**64 - 1).to_bytes(8, "little")
+    with pytest.raises(wire.WireError, match="more than the"):
+        wire.decode(enc, bytes(b), expected=schema)
+    for n in range(len(golden)):
+        with pytest.raises(wire.WireError):
+            wire.decode(enc, golden[:n], expected=schema)
+    rng = random.Random(3)
+    for _ in range(200):
+        junk = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 600)))
+        for fmt in ("bincode", "json"):
+            try:
+                wire.decode(wire.encoding_string(schema, fmt), junk, expected=schema)
+            except wire.WireError:
+                pass
+
+
+def test_deep_json_is_refused():
+    with pytest.raises(wire.WireError):
+        wire.decode(wire.encoding_string("TickDone", "json"), b"[" * 100_000)
