@@ -199,18 +199,20 @@ fn render(rows: &[Row], args: &FuzzArgs, total_s: f64) -> String {
         total_s
     );
     s.push_str(
-        "| target | cases | accepted | rejected | panics | aborts | slowest µs (bytes) | worst µs/KiB | wall s |\n",
+        "| target | cases | accepted | rejected | panics | aborts | slowest µs (bytes) | worst µs/KiB: once, re-timed | wall s |\n",
     );
     s.push_str("|---|---|---|---|---|---|---|---|---|\n");
-    let (mut cases, mut panics, mut aborts, mut worst) = (0, 0, 0, 0.0f64);
+    let (mut cases, mut panics, mut aborts) = (0, 0, 0);
+    let (mut worst, mut worst_retimed) = (0.0f64, 0.0f64);
     for r in rows {
         match (&r.report, &r.aborted) {
             (Some(f), None) => {
                 cases += f.cases;
                 panics += f.panics;
                 worst = worst.max(f.worst_us_per_kib);
+                worst_retimed = worst_retimed.max(f.worst_us_per_kib_retimed);
                 s.push_str(&format!(
-                    "| {} | {} | {} | {} | {} | 0 | {:.1} ({}) | {:.1} | {:.1} |\n",
+                    "| {} | {} | {} | {} | {} | 0 | {:.1} ({}) | {:.1}, {:.1} | {:.1} |\n",
                     r.name,
                     f.cases,
                     f.accepted,
@@ -219,6 +221,7 @@ fn render(rows: &[Row], args: &FuzzArgs, total_s: f64) -> String {
                     f.slowest_us,
                     f.slowest_len,
                     f.worst_us_per_kib,
+                    f.worst_us_per_kib_retimed,
                     r.wall_s
                 ));
             }
@@ -234,7 +237,8 @@ fn render(rows: &[Row], args: &FuzzArgs, total_s: f64) -> String {
         }
     }
     s.push_str(&format!(
-        "\n{cases} cases, {panics} panics, {aborts} aborts; slowest decode {worst:.1} µs per KiB (goal: under 1000)\n"
+        "\n{cases} cases, {panics} panics, {aborts} aborts; slowest decode {worst_retimed:.1} µs per KiB \
+         re-timed ({worst:.1} as first timed, preemption included; goal: under 1000)\n"
     ));
     s
 }

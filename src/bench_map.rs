@@ -252,7 +252,12 @@ fn export(dir: &Path, g: &GridGeometry, s: &Snapshot<'_>, params: &Params) -> Re
         .map_err(|e| anyhow::anyhow!("frame {}: {e}", frame.seq))?;
     let (mut pts, mut classes) = (Vec::new(), Vec::new());
     let w = frame.intrinsics.width as usize;
-    for (i, (&d, &id)) in frame.depth.iter().zip(&frame.segmentation).enumerate() {
+    for (i, (d, id)) in frame
+        .depth
+        .iter()
+        .zip(frame.segmentation.iter())
+        .enumerate()
+    {
         let d = d as f64;
         if !(d.is_finite() && d > 0.0) {
             continue;

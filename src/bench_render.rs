@@ -58,7 +58,7 @@ pub fn run(args: &RenderBenchArgs) -> Result<()> {
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
                 rays += frame.depth.len();
                 if round == 0 {
-                    for (d, s) in frame.depth.iter().zip(&frame.segmentation) {
+                    for (d, s) in frame.depth.iter().zip(frame.segmentation.iter()) {
                         sum.feed(&d.to_bits().to_le_bytes());
                         sum.feed(&s.to_le_bytes());
                     }

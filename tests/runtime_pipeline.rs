@@ -201,7 +201,7 @@ fn garbage_and_wrong_schema_payloads_are_counted_and_dropped() {
         .unwrap();
     // A good pulse, in JSON as a non-Rust peer would send it, still goes through.
     let good = Msg::Blob(Blob {
-        bytes: cmar_node::diag::pulse_payload(7, 16),
+        bytes: cmar_node::diag::pulse_payload(7, 16).into(),
     });
     observer
         .put_json(&keys.diag("pulse").unwrap(), good)

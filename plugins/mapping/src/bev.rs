@@ -342,7 +342,12 @@ impl Bev {
         let width = frame.intrinsics.width as usize;
         let mut last = (u32::MAX, SurfaceClass::Object);
 
-        for (i, (&depth, &id)) in frame.depth.iter().zip(&frame.segmentation).enumerate() {
+        for (i, (depth, id)) in frame
+            .depth
+            .iter()
+            .zip(frame.segmentation.iter())
+            .enumerate()
+        {
             let d = depth as f64;
             if !(d.is_finite() && d > 0.0) {
                 continue;

@@ -133,13 +133,16 @@ fn a_ray_over_a_low_box_does_not_erase_it() {
     let mut high = full.clone();
     let cam = CameraModel::new(&high.intrinsics, &high.camera_pose).unwrap();
     let w = high.intrinsics.width;
-    for (i, d) in high.depth.iter_mut().enumerate() {
-        let p = cam.point(i as u32 % w, i as u32 / w, *d as f64);
-        if high.segmentation[i] != 11 || p[2] < 0.6 {
-            *d = 0.0;
+    let seg = high.segmentation.to_vec();
+    high.depth.modify(|depth| {
+        for (i, d) in depth.iter_mut().enumerate() {
+            let p = cam.point(i as u32 % w, i as u32 / w, *d as f64);
+            if seg[i] != 11 || p[2] < 0.6 {
+                *d = 0.0;
+            }
         }
-    }
-    assert!(high.depth.iter().filter(|d| **d > 0.0).count() > 1000);
+    });
+    assert!(high.depth.iter().filter(|d| *d > 0.0).count() > 1000);
     integrate(&mut bev, &high);
     assert!(occupied_near(&bev, 1.5, 0.0));
     assert!(occupied_near(&bev, 1.5, 0.2));
@@ -163,7 +166,7 @@ fn the_footprint_is_free_and_a_bad_frame_is_refused() {
     }
 
     let mut bad = scene.render(&params, head_pose(&params, 0.0, 0.0, 0.0), 2);
-    bad.depth.truncate(10);
+    bad.depth.modify(|d| d.truncate(10));
     assert!(mapper.integrate_frame(&bad).is_err());
     let mut bad = scene.render(&params, head_pose(&params, 0.0, 0.0, 0.0), 3);
     bad.camera_pose.rotation = [f64::NAN; 4];

@@ -91,7 +91,12 @@ impl Perception {
         let width = frame.intrinsics.width;
         // Segmentation comes in runs of one id: remember the last lookup.
         let mut last: (u32, Option<usize>) = (0, None);
-        for (i, (&depth, &id)) in frame.depth.iter().zip(&frame.segmentation).enumerate() {
+        for (i, (depth, id)) in frame
+            .depth
+            .iter()
+            .zip(frame.segmentation.iter())
+            .enumerate()
+        {
             let d = depth as f64;
             if id == 0 || !(d.is_finite() && d > 0.0) {
                 continue;

@@ -49,9 +49,9 @@ fn frame(
         stamp: 0.5,
         intrinsics: intrinsics(),
         camera_pose: optical_pose(pos, yaw, 0.0),
-        rgb: vec![0; 3 * n],
-        depth,
-        segmentation,
+        rgb: vec![0; 3 * n].into(),
+        depth: depth.into(),
+        segmentation: segmentation.into(),
         labels,
     }
 }
@@ -165,7 +165,9 @@ fn walls_and_floors_are_not_objects_but_doors_are() {
 fn a_malformed_frame_is_refused_not_a_panic() {
     let mut p = Perception::new(rule());
     let mut f = frame([0.0; 3], 0.0, vec![], |_, _| None);
-    f.depth.pop();
+    f.depth.modify(|d| {
+        d.pop();
+    });
     assert!(p.observe_frame(&f, None).is_err());
     let mut f = frame([0.0; 3], 0.0, vec![], |_, _| None);
     f.camera_pose.rotation = [0.0; 4];
@@ -177,7 +179,7 @@ fn a_malformed_frame_is_refused_not_a_panic() {
     let mut bus = Lockstep::new(vec![Box::new(node) as Box<dyn Node>], &keys.sim_all()).unwrap();
     let tap = bus.tap(&keys.objects());
     let mut bad = frame([0.0; 3], 0.0, vec![], |_, _| None);
-    bad.segmentation.truncate(3);
+    bad.segmentation.modify(|s| s.truncate(3));
     bus.inject(&keys.head_camera_frame(), Msg::CameraFrame(Arc::new(bad)));
     assert_eq!(bus.step(), StepOutcome::Ticked(0));
     assert_eq!(bus.errors(), 1);

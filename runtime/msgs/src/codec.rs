@@ -111,7 +111,7 @@ pub enum CodecError {
 
 /// bincode's fixed-width little-endian layout (bincode 1's default serde layout, which
 /// the Python bridge mirrors).
-fn bincode_options() -> impl Options {
+pub(crate) fn bincode_options() -> impl Options {
     bincode::DefaultOptions::new()
         .with_fixint_encoding()
         .with_little_endian()

@@ -11,7 +11,7 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::codec::{decode, encode, Format};
+use crate::codec::{encode, Format};
 use crate::keys::Schema;
 use crate::samples;
 
@@ -29,8 +29,29 @@ pub struct FuzzReport {
     /// The slowest single case, in microseconds, and its input length.
     pub slowest_us: f64,
     pub slowest_len: usize,
-    /// The largest time per KiB of input (µs/KiB; an input under a KiB counts as one).
+    /// The largest time per KiB of input (µs/KiB; an input under a KiB counts as one),
+    /// as first measured: one timing, so a preemption or a page fault can set it.
     pub worst_us_per_kib: f64,
+    /// The same input decoded again 15 times: the median, the decoder's own cost.
+    pub worst_us_per_kib_retimed: f64,
+}
+
+/// µs per KiB of `us` spent on `len` bytes (an input under a KiB counts as one).
+fn per_kib(us: f64, len: usize) -> f64 {
+    us / (len as f64 / 1024.0).max(1.0)
+}
+
+/// The median time of 15 more runs of `parse` on `input`, in µs.
+fn retime(input: &[u8], parse: &impl Fn(&[u8]) -> bool) -> f64 {
+    let mut times: Vec<f64> = (0..15)
+        .map(|_| {
+            let start = Instant::now();
+            let _ = catch_unwind(AssertUnwindSafe(|| parse(input)));
+            start.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
 }
 
 /// One mutation of `seed`.
@@ -120,6 +141,7 @@ pub fn run(
         name: name.to_string(),
         ..FuzzReport::default()
     };
+    let mut worst = Vec::new();
     for case in 0..cases {
         let input = if seeds.is_empty() {
             mutate(&mut rng, &[])
@@ -156,9 +178,13 @@ pub fn run(
             report.slowest_len = input.len();
         }
         // Inputs under a KiB are held to the time a whole KiB may take.
-        let per_kib = us / (input.len() as f64 / 1024.0).max(1.0);
-        report.worst_us_per_kib = report.worst_us_per_kib.max(per_kib);
+        let this = per_kib(us, input.len());
+        if this > report.worst_us_per_kib {
+            report.worst_us_per_kib = this;
+            worst = input;
+        }
     }
+    report.worst_us_per_kib_retimed = per_kib(retime(&worst, &parse), worst.len());
     report
 }
 
@@ -178,7 +204,9 @@ pub fn run_schema(schema: Schema, format: Format, cases: u64, seed: u64) -> Fuzz
         }
     }
     let encoding = crate::WireEncoding::new(format, schema).to_string();
+    // The path nodes take: camera frames and blobs decode from a shared payload.
     run(&encoding, &seeds, cases, seed, |bytes| {
-        decode(&encoding, bytes, Some(schema)).is_ok()
+        let payload = [bytes::Bytes::copy_from_slice(bytes)];
+        crate::shared::decode_shared(&encoding, &payload, Some(schema)).is_ok()
     })
 }

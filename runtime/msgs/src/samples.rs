@@ -211,7 +211,7 @@ pub fn sample(schema: Schema) -> Msg {
             finished: true,
         }),
         Schema::Blob => Msg::Blob(Blob {
-            bytes: vec![1, 2, 3, 4],
+            bytes: vec![1, 2, 3, 4].into(),
         }),
         Schema::TickDone => Msg::TickDone(TickDone {
             node: "sim".into(),
@@ -237,11 +237,13 @@ pub fn broken(schema: Schema) -> Vec<(Msg, &'static str)> {
     match schema {
         Schema::CameraFrame => {
             let mut short = frame();
-            short.depth.pop();
+            short.depth.modify(|d| {
+                d.pop();
+            });
             let mut wide = frame();
             wide.intrinsics.width += 1;
             let mut nan_depth = frame();
-            nan_depth.depth[3] = f32::NAN;
+            nan_depth.depth.modify(|d| d[3] = f32::NAN);
             let mut nan_pose = frame();
             nan_pose.camera_pose.translation[1] = nan;
             vec![

@@ -1,9 +1,11 @@
 //! Message bodies of the data flow, one struct per schema (see `keys` for who publishes
 //! what). Fields are plain data so that the Python bridge can mirror the bincode layout.
 
+use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Aabb3, Pose2, Pose3};
+use crate::pixels::Pixels;
 
 /// Pinhole intrinsics of a camera image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -67,11 +69,12 @@ pub struct CameraFrame {
     pub intrinsics: Intrinsics,
     /// Camera-to-world pose of the optical frame (x right, y down, z forward).
     pub camera_pose: Pose3,
-    // serde_bytes: one length + the bytes, the same layout, without a call per byte.
-    #[serde(with = "serde_bytes")]
-    pub rgb: Vec<u8>,
-    pub depth: Vec<f32>,
-    pub segmentation: Vec<u32>,
+    /// Shared buffers: a received frame's pixels stay in the payload they came in (see
+    /// `shared`). `rgb` is one length and the bytes on the wire, `depth` and
+    /// `segmentation` a length and little-endian values, as a `Vec` of them would be.
+    pub rgb: Bytes,
+    pub depth: Pixels<f32>,
+    pub segmentation: Pixels<u32>,
     pub labels: Vec<InstanceLabel>,
 }
 
@@ -456,8 +459,7 @@ pub struct GroundTruth {
 /// Opaque bytes on a diagnostic key (benchmarks, tests).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Blob {
-    #[serde(with = "serde_bytes")]
-    pub bytes: Vec<u8>,
+    pub bytes: Bytes,
 }
 
 /// Sent by every node after its outputs for a tick: how many messages it published on

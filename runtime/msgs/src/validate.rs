@@ -114,10 +114,14 @@ fn camera_frame(f: &CameraFrame) -> Result<(), String> {
     }
     pose3("camera_pose", &f.camera_pose)?;
     f.check_shape()?;
-    if let Some(i) = f.depth.iter().position(|d| !d.is_finite() || *d < 0.0) {
+    if let Some((i, d)) = f
+        .depth
+        .iter()
+        .enumerate()
+        .find(|(_, d)| !d.is_finite() || *d < 0.0)
+    {
         return Err(format!(
-            "depth[{i}] is {}, not a distance (0 means no hit)",
-            f.depth[i]
+            "depth[{i}] is {d}, not a distance (0 means no hit)"
         ));
     }
     Ok(())
@@ -264,9 +268,9 @@ mod tests {
             stamp: 0.0,
             intrinsics: Intrinsics::from_hfov(w, h, 1.0),
             camera_pose: Pose3::default(),
-            rgb: vec![0; 3 * n],
-            depth: vec![1.0; n],
-            segmentation: vec![0; n],
+            rgb: vec![0; 3 * n].into(),
+            depth: vec![1.0; n].into(),
+            segmentation: vec![0; n].into(),
             labels: Vec::new(),
         }
     }
@@ -275,11 +279,11 @@ mod tests {
     fn a_well_formed_frame_passes_and_each_broken_invariant_is_named() {
         assert_eq!(check(&Msg::CameraFrame(Arc::new(frame(4, 3)))), Ok(()));
         let mut f = frame(4, 3);
-        f.rgb.pop();
+        f.rgb.truncate(f.rgb.len() - 1);
         let e = check(&Msg::CameraFrame(Arc::new(f))).unwrap_err();
         assert!(e.contains("rgb has 35 bytes, expected 36"), "{e}");
         let mut f = frame(4, 3);
-        f.depth[5] = f32::NAN;
+        f.depth.modify(|d| d[5] = f32::NAN);
         let e = check(&Msg::CameraFrame(Arc::new(f))).unwrap_err();
         assert!(e.contains("depth[5]"), "{e}");
         let mut f = frame(4, 3);

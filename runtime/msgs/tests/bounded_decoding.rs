@@ -146,3 +146,43 @@ proptest! {
         let _ = decode(&enc(schema, Format::Bincode), &bytes, Some(schema));
     }
 }
+
+/// The shared-buffer path that nodes take for frames and blobs gives the generic path's
+/// answer on every mutation of their samples: the same message, or an error for both.
+#[test]
+fn the_shared_path_agrees_with_the_generic_one_on_mutated_payloads() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for schema in [Schema::CameraFrame, Schema::Blob] {
+        let e = enc(schema, Format::Bincode);
+        let seed = bincode_of(&samples::stamped(schema));
+        let mut agreed_ok = 0;
+        for _ in 0..20_000 {
+            let b = fuzz::mutate(&mut rng, &seed);
+            let generic = decode(&e, &b, Some(schema));
+            // Split in two at a random byte, as a transport's fragments might be.
+            let cut = if b.is_empty() {
+                0
+            } else {
+                rng.gen_range(0..=b.len())
+            };
+            let segments = [
+                cmar_msgs::Bytes::copy_from_slice(&b[..cut]),
+                cmar_msgs::Bytes::copy_from_slice(&b[cut..]),
+            ];
+            let shared = cmar_msgs::decode_shared(&e, &segments, Some(schema));
+            match (&generic, &shared) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a, b);
+                    agreed_ok += 1;
+                }
+                (Err(_), Err(_)) => {}
+                _ => panic!("{schema}: generic {generic:?} but shared {shared:?}"),
+            }
+        }
+        assert!(
+            agreed_ok > 100,
+            "{schema}: only {agreed_ok} mutations decoded"
+        );
+    }
+}

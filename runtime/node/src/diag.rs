@@ -104,7 +104,12 @@ impl Node for Pulse {
     fn on_tick(&mut self, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
         self.last = Some(Instant::now());
         let bytes = pulse_payload(self.counter, self.size);
-        ctx.publish(diag(&self.keys, "pulse"), Msg::Blob(Blob { bytes }));
+        ctx.publish(
+            diag(&self.keys, "pulse"),
+            Msg::Blob(Blob {
+                bytes: bytes.into(),
+            }),
+        );
         self.counter += 1;
         if self.limit.is_some_and(|l| self.counter >= l) {
             ctx.request_stop();
@@ -143,7 +148,12 @@ impl Node for Relay {
         let mut bytes = blob(input)?.to_vec();
         let (c, _) = read_pulse(&bytes).ok_or_else(|| NodeError::Failed("short pulse".into()))?;
         bytes[0..8].copy_from_slice(&(c * 3 + 1).to_le_bytes());
-        ctx.publish(diag(&self.keys, "relay"), Msg::Blob(Blob { bytes }));
+        ctx.publish(
+            diag(&self.keys, "relay"),
+            Msg::Blob(Blob {
+                bytes: bytes.into(),
+            }),
+        );
         Ok(())
     }
 
@@ -184,7 +194,10 @@ impl Node for Sink {
         self.latencies.push(now_micros().saturating_sub(sent));
         let mut echo = bytes[..16].to_vec();
         echo[0..8].copy_from_slice(&c.to_le_bytes());
-        ctx.publish(diag(&self.keys, "echo"), Msg::Blob(Blob { bytes: echo }));
+        ctx.publish(
+            diag(&self.keys, "echo"),
+            Msg::Blob(Blob { bytes: echo.into() }),
+        );
         Ok(())
     }
 

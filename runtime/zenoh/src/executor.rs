@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use cmar_msgs::{codec, Keys, Msg, Stamped, TickDone};
+use cmar_msgs::{Keys, Msg, Stamped, TickDone};
 use cmar_node::{Ctx, Graph, Node, QueryError, QueryPort};
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -354,7 +354,7 @@ impl Shell {
                 encoding,
                 payload,
             } => {
-                let bytes = payload.to_bytes();
+                let bytes = crate::wire::shared_payload(&payload);
                 let Some(stamped) = self
                     .rejects
                     .decode(&self.name, &self.keys, &key, &encoding, &bytes)
@@ -418,8 +418,8 @@ impl Shell {
         let key = query.key_expr().as_str().to_string();
         let (request, required) = match (query.payload(), query.encoding()) {
             (Some(payload), Some(encoding)) => {
-                let bytes = payload.to_bytes();
-                match codec::decode(&encoding.to_string(), &bytes, None) {
+                let bytes = crate::wire::shared_payload(payload);
+                match cmar_msgs::decode_shared(&encoding.to_string(), &bytes, None) {
                     Ok(s) => {
                         // Only graph members are held to a tick; others get the latest state.
                         let required = self.graph.index_of(&s.source).map(|_| s.tick);
@@ -580,8 +580,8 @@ impl QueryPort for ZenohPort<'_> {
             .map_err(|_| QueryError::Timeout(key.to_string()))?;
         match reply.result() {
             Ok(sample) => {
-                let bytes = sample.payload().to_bytes();
-                codec::decode(&sample.encoding().to_string(), &bytes, None)
+                let bytes = crate::wire::shared_payload(sample.payload());
+                cmar_msgs::decode_shared(&sample.encoding().to_string(), &bytes, None)
                     .map(|s| s.msg)
                     .map_err(|e| failed(e.to_string()))
             }

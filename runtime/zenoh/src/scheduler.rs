@@ -186,7 +186,7 @@ mod tests {
             seq,
             source: source.into(),
             msg: Msg::Blob(Blob {
-                bytes: vec![seq as u8],
+                bytes: vec![seq as u8].into(),
             }),
         }
     }

@@ -3,14 +3,41 @@
 
 use std::collections::BTreeMap;
 
-use cmar_msgs::{codec, Format, Keys, Stamped};
+use cmar_msgs::{codec, Bytes, Keys, Stamped};
 use tracing::warn;
-use zenoh::bytes::Encoding;
+use zenoh::bytes::{Encoding, ZBytes};
 
-/// Encodes for a put or a reply: bincode, with the schema in the encoding.
-pub fn to_wire(s: &Stamped) -> Result<(Encoding, Vec<u8>), codec::CodecError> {
-    let (enc, bytes) = codec::encode(s, Format::Bincode)?;
-    Ok((Encoding::from(enc.to_string().as_str()), bytes))
+/// Encodes for a put or a reply: bincode, with the schema in the encoding. A camera
+/// frame's or blob's buffers become slices of the payload, not copies.
+pub fn to_wire(s: &Stamped) -> Result<(Encoding, ZBytes), codec::CodecError> {
+    let (enc, segments) = cmar_msgs::encode_segments(s)?;
+    let payload = match <[Bytes; 1]>::try_from(segments) {
+        Ok([one]) => ZBytes::from(one),
+        Err(segments) => {
+            let mut w = ZBytes::writer();
+            for segment in segments {
+                w.append(ZBytes::from(segment));
+            }
+            w.finish()
+        }
+    };
+    Ok((Encoding::from(enc.to_string().as_str()), payload))
+}
+
+/// The payload's slices as zenoh delivered them, each lent to `Bytes` as it is.
+pub fn shared_payload(payload: &ZBytes) -> Vec<Bytes> {
+    (0..payload.slices().count())
+        .map(|i| Bytes::from_owner(SliceOf(payload.clone(), i)))
+        .collect()
+}
+
+/// Slice `i` of a `ZBytes` (`Bytes::from_owner` reads it once, when it takes it).
+struct SliceOf(ZBytes, usize);
+
+impl AsRef<[u8]> for SliceOf {
+    fn as_ref(&self) -> &[u8] {
+        self.0.slices().nth(self.1).unwrap_or(&[])
+    }
 }
 
 /// Counts and logs (once per key) payloads that were dropped.
@@ -28,9 +55,9 @@ impl RejectLog {
         keys: &Keys,
         key: &str,
         encoding: &str,
-        bytes: &[u8],
+        bytes: &[Bytes],
     ) -> Option<Stamped> {
-        match codec::decode(encoding, bytes, keys.schema_of(key)) {
+        match cmar_msgs::decode_shared(encoding, bytes, keys.schema_of(key)) {
             Ok(s) => Some(s),
             Err(e) => {
                 self.reject(node, key, &e.to_string());

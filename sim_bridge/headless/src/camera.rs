@@ -291,9 +291,9 @@ impl Camera {
             stamp,
             intrinsics: self.intrinsics,
             camera_pose: self.pose(robot),
-            rgb,
-            depth,
-            segmentation: seg,
+            rgb: rgb.into(),
+            depth: depth.into(),
+            segmentation: seg.into(),
             labels,
         }
     }
@@ -305,13 +305,13 @@ pub fn seen_instances(frame: &CameraFrame, min_pixels: u32, max_depth: f64) -> V
     let mut counts: std::collections::BTreeMap<u32, u32> = std::collections::BTreeMap::new();
     // Neighbouring pixels mostly show the same instance: count runs, then add them up.
     let mut run = (0u32, 0u32);
-    for (d, id) in frame.depth.iter().zip(&frame.segmentation) {
-        if *id != 0 && *d > 0.0 && (*d as f64) <= max_depth {
-            if *id != run.0 {
+    for (d, id) in frame.depth.iter().zip(frame.segmentation.iter()) {
+        if id != 0 && d > 0.0 && (d as f64) <= max_depth {
+            if id != run.0 {
                 if run.1 > 0 {
                     *counts.entry(run.0).or_insert(0) += run.1;
                 }
-                run = (*id, 0);
+                run = (id, 0);
             }
             run.1 += 1;
         }

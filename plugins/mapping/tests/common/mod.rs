@@ -101,9 +101,9 @@ impl Scene {
             stamp: seq as f64 * 0.1,
             intrinsics,
             camera_pose: pose,
-            rgb: vec![0; 3 * n],
-            depth,
-            segmentation,
+            rgb: vec![0; 3 * n].into(),
+            depth: depth.into(),
+            segmentation: segmentation.into(),
             labels: self.labels.clone(),
         }
     }

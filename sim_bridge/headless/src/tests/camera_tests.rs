@@ -28,11 +28,11 @@ fn depth_of_a_box_straight_ahead_is_exact() {
     let centre = (h / 2) * w + w / 2;
     // The block's front face is 2 m ahead: an untilted camera sees it at depth 2 everywhere.
     assert!(
-        (f.depth[centre] - 2.0).abs() < 0.01,
+        (f.depth.get(centre).unwrap() - 2.0).abs() < 0.01,
         "depth {}",
-        f.depth[centre]
+        f.depth.get(centre).unwrap()
     );
-    assert_eq!(f.segmentation[centre], block);
+    assert_eq!(f.segmentation.get(centre).unwrap(), block);
     assert!(f
         .labels
         .iter()
@@ -46,15 +46,15 @@ fn depth_of_a_box_straight_ahead_is_exact() {
     let (u, v) = (w / 2, h / 2);
     let dy = (v as f64 + 0.5 - k.cy) / k.fy;
     let expected = 2.0 / (th.cos() - dy * th.sin());
-    let got = f.depth[v * w + u] as f64;
+    let got = f.depth.get(v * w + u).unwrap() as f64;
     assert!(
         (got - expected).abs() < 0.01,
         "depth {got}, expected {expected}"
     );
-    assert_eq!(f.segmentation[v * w + u], block);
+    assert_eq!(f.segmentation.get(v * w + u).unwrap(), block);
     // The bottom rows see the floor in front of the block.
     let floor = world.ids().id(Entity::Floor);
-    assert_eq!(f.segmentation[(h - 1) * w + w / 2], floor);
+    assert_eq!(f.segmentation.get((h - 1) * w + w / 2).unwrap(), floor);
 }
 
 #[test]
@@ -100,9 +100,9 @@ fn contents_of_a_closed_container_show_only_once_open() {
     let cab = world.ids().id(Entity::Object(0));
     let pot = world.ids().id(Entity::Object(1));
     let f = cam.render(&Geometry::build(&world), world.pose(), 0, 0.0);
-    assert!(f.segmentation.contains(&cab));
+    assert!(f.segmentation.iter().any(|s| s == cab));
     assert!(
-        !f.segmentation.contains(&pot),
+        !f.segmentation.iter().any(|s| s == pot),
         "the pot shows through a closed door"
     );
     let label = f
@@ -114,7 +114,7 @@ fn contents_of_a_closed_container_show_only_once_open() {
 
     assert!(world.open(cab).is_ok());
     let f = cam.render(&Geometry::build(&world), world.pose(), 1, 0.0);
-    let pixels = f.segmentation.iter().filter(|&&i| i == pot).count();
+    let pixels = f.segmentation.iter().filter(|&i| i == pot).count();
     assert!(pixels > 50, "only {pixels} pot pixels once open");
     let label = f
         .labels
@@ -140,14 +140,15 @@ fn renders_the_fixture_fast_enough() {
     for i in 0..n {
         let yaw = i as f64 * std::f64::consts::TAU / n as f64;
         let f = cam.render(&geo, Pose2::new(2.0, 2.5, yaw), i as u64, 0.0);
-        hits += f.segmentation.iter().filter(|&&s| s != 0).count();
+        hits += f.segmentation.iter().filter(|&s| s != 0).count();
     }
     let per_frame = t0.elapsed().as_secs_f64() / n as f64;
     if let Ok(out) = std::env::var("CMAR_SIM_FRAME") {
         // A look into the kitchen, for eyeballing the camera.
         let f = cam.render(&geo, Pose2::new(2.0, 2.5, std::f64::consts::PI), 0, 0.0);
-        let img = image::RgbImage::from_raw(f.intrinsics.width, f.intrinsics.height, f.rgb)
-            .expect("rgb has width * height pixels");
+        let img =
+            image::RgbImage::from_raw(f.intrinsics.width, f.intrinsics.height, f.rgb.to_vec())
+                .expect("rgb has width * height pixels");
         img.save(&out).expect("write the frame");
     }
     eprintln!(
