@@ -1,18 +1,18 @@
 //! `cmar router`, `cmar peer` and `cmar up`: deploying a graph over zenoh, one session per
 //! node, with clean shutdown on SIGINT/SIGTERM.
 
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use cmar_node::{Graph, Params};
-use cmar_runtime::{load_zenoh_config, run_node, Clock, Observer, RunOptions};
+use cmar_node::Graph;
+use cmar_runtime::{run_node, Clock, Observer, RunOptions};
 use zenoh::Wait;
 
-use crate::graphs::{self, DiagArgs, GraphKind};
-use crate::NetArgs;
+use cmar_harness::graphs::{self, DiagArgs, GraphKind};
+use cmar_harness::net::{edge_config, load_params, open_router, peer_config};
+use cmar_harness::NetArgs;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ClockArg {
@@ -63,9 +63,9 @@ pub struct UpArgs {
     #[command(flatten)]
     pub diag: DiagArgs,
     #[command(flatten)]
-    pub episode: crate::episode::EpisodeArgs,
+    pub episode: cmar_harness::episode::EpisodeArgs,
     #[command(flatten)]
-    pub bridge: crate::bridge_cmd::BridgeArgs,
+    pub bridge: cmar_harness::pybullet::BridgeArgs,
 }
 
 /// A flag set by SIGINT or SIGTERM.
@@ -75,44 +75,6 @@ fn shutdown_flag() -> Result<Arc<AtomicBool>> {
     ctrlc::set_handler(move || f.store(true, Ordering::SeqCst))
         .context("installing the SIGINT/SIGTERM handler")?;
     Ok(flag)
-}
-
-pub fn load_params(path: &Path) -> Result<Params> {
-    Ok(Params::load(path)?)
-}
-
-fn endpoint_override(key: &str, endpoint: &Option<String>) -> Vec<(String, String)> {
-    endpoint
-        .iter()
-        .map(|e| (key.to_string(), format!("[\"{e}\"]")))
-        .collect()
-}
-
-pub fn router_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("router.json5"),
-        &endpoint_override("listen/endpoints", &net.endpoint),
-    )?)
-}
-
-pub fn peer_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("robot-peer.json5"),
-        &endpoint_override("connect/endpoints", &net.endpoint),
-    )?)
-}
-
-pub fn edge_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("edge-peer.json5"),
-        &endpoint_override("connect/endpoints", &net.endpoint),
-    )?)
-}
-
-pub fn open_router(net: &NetArgs) -> Result<zenoh::Session> {
-    zenoh::open(router_config(net)?)
-        .wait()
-        .map_err(|e| anyhow!("starting the router: {e}"))
 }
 
 pub fn router(net: &NetArgs) -> Result<()> {
@@ -132,7 +94,7 @@ pub fn router(net: &NetArgs) -> Result<()> {
 
 pub fn peer(args: &PeerArgs) -> Result<()> {
     if args.node == "llm-gateway" {
-        return crate::llm_gateway::serve(&args.net, args.name.as_deref());
+        return cmar_harness::llm_gateway::serve(&args.net, args.name.as_deref());
     }
     let params = load_params(&args.net.params)?;
     let stop = shutdown_flag()?;
@@ -166,11 +128,14 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
 }
 
 pub fn up(args: &UpArgs) -> Result<()> {
-    if args.bridge.bridge == crate::bridge_cmd::BridgeKind::Pybullet {
-        return crate::bridge_cmd::run(&args.episode, &args.bridge);
+    if args.bridge.bridge == cmar_harness::pybullet::BridgeKind::Pybullet {
+        return cmar_harness::pybullet::run(&args.episode, &args.bridge);
     }
     if args.graph == GraphKind::Robot {
-        return crate::episode::run_with(&args.episode, crate::episode::Executor::Zenoh);
+        return cmar_harness::episode::run_with(
+            &args.episode,
+            cmar_harness::episode::Executor::Zenoh,
+        );
     }
     let net = &args.episode.net;
     let params = load_params(&net.params)?;

@@ -1,26 +1,16 @@
 //! `cmar`: the command line of the cmar robot runtime. Wiring only: every capability
-//! lives in a library crate (runtime/, plugins/, sim_bridge/).
+//! lives in a library crate (runtime/, plugins/, sim_bridge/, harness/, bench/); this
+//! crate parses the command and starts processes and nodes.
 
-mod bench;
-mod bench_fuzz;
-mod bench_map;
-mod bench_render;
-mod bench_transport;
-mod bridge_cmd;
-mod commonsense_cmd;
 mod deploy;
-mod episode;
-mod eval_cmd;
-mod eval_containers;
-mod eval_overlap;
-mod eval_segments;
-mod graphs;
-mod houses;
-mod instructions;
-mod llm_gateway;
 mod scene_cmd;
 
-use std::path::PathBuf;
+use cmar_bench::{commonsense as commonsense_cmd, eval as eval_cmd};
+use cmar_bench::{fuzz as bench_fuzz, map as bench_map, render as bench_render};
+use cmar_bench::{suites as bench, transport as bench_transport};
+use cmar_harness::episode;
+pub use cmar_harness::NetArgs;
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -33,65 +23,81 @@ struct Cli {
     command: Command,
 }
 
-/// Options shared by the commands that open zenoh sessions.
-#[derive(clap::Args, Clone, Debug)]
-pub struct NetArgs {
-    /// Algorithm parameters (TOML).
-    #[arg(long, default_value = "config/cmar.toml")]
-    pub params: PathBuf,
-    /// Zenoh configuration directory (router.json5, robot-peer.json5, edge-peer.json5).
-    #[arg(long, default_value = "config/zenoh")]
-    pub zenoh_dir: PathBuf,
-    /// Router endpoint, replacing the configured one (e.g. tcp/127.0.0.1:7447).
-    #[arg(long)]
-    pub endpoint: Option<String>,
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Run a zenoh router (listening where config/zenoh/router.json5 says).
+    #[command(after_help = "Example: cmar router --endpoint tcp/0.0.0.0:7447")]
     Router {
         #[command(flatten)]
         net: NetArgs,
     },
     /// Run one node of a graph as its own process, in its own zenoh session.
+    #[command(
+        after_help = "Example: cmar peer perception --graph robot --endpoint tcp/robot.local:7447"
+    )]
     Peer(deploy::PeerArgs),
     /// Run every node of a graph, each in its own zenoh session, plus an in-process router.
+    #[command(after_help = "Example: cmar up --graph robot --target mug --seed 1")]
     Up(deploy::UpArgs),
     /// Run one object-search episode through the whole robot graph.
+    #[command(
+        after_help = "Example: cmar episode --planner cmar --target fork --seed 2 --render episode.png"
+    )]
     Episode(episode::EpisodeArgs),
     /// Scene files.
     #[command(subcommand)]
+    #[command(after_help = "Example: cmar scene validate config/scenes/fixture_house.json")]
     Scene(scene_cmd::SceneCommand),
     /// Episode files: seeded IOS / NTS / TR suites.
     #[command(subcommand)]
+    #[command(
+        after_help = "Example: cmar episodes gen --task ios --houses test --out /tmp/episodes"
+    )]
     Episodes(scene_cmd::EpisodesCommand),
     /// The paper's evaluation tables on scene files.
     #[command(subcommand)]
+    #[command(after_help = "Example: cmar eval rooms --houses test")]
     Eval(eval_cmd::EvalCommand),
     /// Benchmarks.
     #[command(subcommand)]
+    #[command(after_help = "Example: cmar bench ios --houses train --episodes 5")]
     Bench(BenchCommand),
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Table III: interactive object search, every method on the same seeded episodes.
+    #[command(
+        after_help = "Example: cmar bench ios --houses test --episodes 25 --methods all --jobs 2 --out results/ios-test"
+    )]
     Ios(bench::BenchArgs),
     /// Table IV: search for a new object in a known house, per memory level.
+    #[command(
+        after_help = "Example: cmar bench nts --houses test --episodes 15 --levels 1,2,3 --methods greedy,moma-llm,cmar"
+    )]
     Nts(bench::BenchArgs),
     /// Table V: re-find a relocated object, per memory level.
+    #[command(
+        after_help = "Example: cmar bench tr --houses test --episodes 15 --levels 1,2,3 --methods greedy,moma-llm,cmar"
+    )]
     Tr(bench::BenchArgs),
     /// Two runs of one suite side by side: identical rows and paired differences per method.
-    Compare(bench::compare::CompareArgs),
+    #[command(
+        after_help = "Example: cmar bench compare results/camera-protocol/baseline results/camera-protocol/frames-half"
+    )]
+    Compare(cmar_bench::compare::CompareArgs),
     /// Zenoh transport: latency and throughput of raw zenoh and of the cmar executor.
+    #[command(after_help = "Example: cmar bench transport --messages 800")]
     Transport(bench_transport::TransportArgs),
     /// Mapping: one frame's BEV update, Voronoi rebuild, rooms and frontiers, against the
     /// Python reference.
+    #[command(after_help = "Example: cmar bench map --no-python")]
     Map(bench_map::MapBenchArgs),
     /// Head camera: frame time on each house's tour, and a checksum of the frames.
+    #[command(after_help = "Example: cmar bench render --houses test")]
     Render(bench_render::RenderBenchArgs),
     /// Commonsense: embedding latency and receptacle ranking accuracy.
+    #[command(after_help = "Example: cmar bench commonsense --phrases 200")]
     Commonsense(commonsense_cmd::CommonsenseArgs),
     /// Decoders and parsers under seeded mutations: panics, aborts, the slowest decode.
     Fuzz(bench_fuzz::FuzzArgs),
@@ -106,6 +112,10 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // Checks a command line without running it (the README's commands are tested so).
+    if std::env::var_os("CMAR_PARSE_ONLY").is_some() {
+        return ExitCode::SUCCESS;
+    }
     let result = match cli.command {
         Command::Router { net } => deploy::router(&net),
         Command::Peer(args) => deploy::peer(&args),
@@ -118,7 +128,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Ios(args)) => bench::run(cmar_sim::Task::Ios, &args),
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),
         Command::Bench(BenchCommand::Tr(args)) => bench::run(cmar_sim::Task::Tr, &args),
-        Command::Bench(BenchCommand::Compare(args)) => bench::compare::run(&args),
+        Command::Bench(BenchCommand::Compare(args)) => cmar_bench::compare::run(&args),
         Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
         Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),

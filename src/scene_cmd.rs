@@ -12,9 +12,11 @@ use cmar_sim::{Scene, Task};
 #[derive(clap::Subcommand, Debug)]
 pub enum SceneCommand {
     /// Validate a scene file; a fault is reported with its JSON path.
+    #[command(after_help = "Example: cmar scene validate config/scenes/fixture_house.json")]
     Validate { file: PathBuf },
     /// Generate a procedural house (4–10 rooms, open layouts, furnished, populated from
     /// ProcTHOR's placement tables).
+    #[command(after_help = "Example: cmar scene gen --seed 101 --out /tmp/house.json")]
     Gen {
         #[arg(long)]
         seed: u64,
@@ -24,6 +26,9 @@ pub enum SceneCommand {
         params: PathBuf,
     },
     /// Import one house of a ProcTHOR `.jsonl.gz` file as a scene spec.
+    #[command(
+        after_help = "Example: cmar scene import-procthor houses.jsonl.gz --index 7 --out /tmp/procthor-7.json"
+    )]
     ImportProcthor {
         houses: PathBuf,
         #[arg(long)]
@@ -35,6 +40,9 @@ pub enum SceneCommand {
         assets: Option<PathBuf>,
     },
     /// Draw a scene top-down (rooms by type, doors, containers, movables, labels) as PNG.
+    #[command(
+        after_help = "Example: cmar scene show config/scenes/fixture_house.json --out /tmp/house.png"
+    )]
     Show {
         file: PathBuf,
         #[arg(long)]
@@ -45,6 +53,9 @@ pub enum SceneCommand {
 #[derive(clap::Subcommand, Debug)]
 pub enum EpisodesCommand {
     /// Draw seeded episode files: `DIR/<house>-<task>[-l<level>]-<k>.json`.
+    #[command(
+        after_help = "Example: cmar episodes gen --task nts --level 2 --houses test --out /tmp/episodes"
+    )]
     Gen(EpisodesGenArgs),
 }
 
@@ -112,10 +123,10 @@ pub fn run(cmd: &SceneCommand) -> Result<()> {
             println!("{}: ok ({})", file.display(), summary(&scene));
         }
         SceneCommand::Gen { seed, out, params } => {
-            let params = crate::deploy::load_params(params)?;
+            let params = cmar_harness::net::load_params(params)?;
             let model = PlacementModel::procthor()?;
             let started = Instant::now();
-            let scene = crate::houses::procedural(*seed, &model, &params)?;
+            let scene = cmar_harness::houses::procedural(*seed, &model, &params)?;
             let took = started.elapsed().as_secs_f64();
             write(out, &scene.to_json())?;
             println!(
@@ -160,14 +171,14 @@ pub fn run(cmd: &SceneCommand) -> Result<()> {
 
 pub fn run_episodes(cmd: &EpisodesCommand) -> Result<()> {
     let EpisodesCommand::Gen(args) = cmd;
-    let params = crate::deploy::load_params(&args.params)?;
+    let params = cmar_harness::net::load_params(&args.params)?;
     let model = PlacementModel::procthor()?;
-    let houses = crate::houses::resolve(&args.houses, &params)?;
+    let houses = cmar_harness::houses::resolve(&args.houses, &params)?;
     let task: Task = args.task.into();
     let mut written = 0;
     let mut relocations = (0usize, 0usize);
     for (h, house) in houses.iter().enumerate() {
-        let episodes = crate::bench::draw(
+        let episodes = cmar_bench::suites::draw(
             house,
             h,
             task,
@@ -182,7 +193,7 @@ pub fn run_episodes(cmd: &EpisodesCommand) -> Result<()> {
             let name = format!("{}-{:?}{level}-{k:03}.json", house.name, task).to_lowercase();
             write(&args.out.join(name), &ep.to_json())?;
             written += 1;
-            if let Some(same) = crate::bench::relocation_stayed_in_room(ep) {
+            if let Some(same) = cmar_bench::suites::relocation_stayed_in_room(ep) {
                 relocations.0 += usize::from(same);
                 relocations.1 += 1;
             }

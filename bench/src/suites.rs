@@ -2,11 +2,6 @@
 //! same seeded episodes under the lockstep executor (rayon over episodes); the summary is
 //! a pure function of the inputs, so the same seed gives byte-identical summaries.
 
-pub mod compare;
-mod report;
-mod stats;
-mod suite;
-
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -14,13 +9,13 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::episode::{run_lockstep, Outcome};
+pub use crate::report::EpisodeRow;
+pub use crate::suite::{draw, relocation_stayed_in_room};
 use cmar_commonsense::{Accounting, EmbeddedReasoner, OpenAiReasoner, Reasoner};
+use cmar_harness::episode::{run_lockstep, Outcome};
 use cmar_node::params::CommonsenseParams;
 use cmar_sim::Task;
-pub use report::EpisodeRow;
 use std::sync::Arc;
-pub use suite::{draw, relocation_stayed_in_room};
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -95,7 +90,7 @@ impl Reasoners {
     fn new(params: &cmar_node::Params) -> Result<Self> {
         let cfg = &params.commonsense;
         Ok(match cfg.backend.as_str() {
-            "embedded" => Reasoners::Shared(crate::graphs::build_reasoner(params, None)?),
+            "embedded" => Reasoners::Shared(cmar_harness::graphs::build_reasoner(params, None)?),
             "openai" => Reasoners::PerEpisode {
                 cfg: Box::new(cfg.clone()),
                 fallback: cmar_commonsense::load_embedded(cfg)?,
@@ -148,7 +143,7 @@ fn needs_llm(method: &str) -> bool {
 }
 
 pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
-    let mut params = crate::deploy::load_params(&args.params)?;
+    let mut params = cmar_harness::net::load_params(&args.params)?;
     if let Some(b) = args.backend {
         b.apply(&mut params.commonsense);
     }
@@ -162,8 +157,8 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     } else {
         Reasoners::None
     };
-    let houses = crate::houses::resolve(&args.houses, &params)?;
-    let episodes = suite::suite(
+    let houses = cmar_harness::houses::resolve(&args.houses, &params)?;
+    let episodes = crate::suite::suite(
         &houses,
         task,
         &args.levels,
@@ -205,7 +200,7 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let mut rows = Vec::with_capacity(results.len());
-    let mut answers: Option<report::Answers> = None;
+    let mut answers: Option<crate::report::Answers> = None;
     for (m, e, r) in results {
         let ep = &episodes[e];
         // An episode's own reasoner (LLM runs): the planner's token count, already in the
@@ -243,10 +238,10 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         (b, "replay") => format!("{b} (replayed from {})", params.commonsense.replay_dir),
         (b, _) => b.to_string(),
     };
-    let mut report = report::Report::new(&task_name, &backend, &methods, &rows, args.seed);
+    let mut report = crate::report::Report::new(&task_name, &backend, &methods, &rows, args.seed);
     report.needs_llm = skipped;
     report.answers = answers;
-    report::write_all(&args.out, &report, &rows, wall)?;
+    crate::report::write_all(&args.out, &report, &rows, wall)?;
     println!("{}", report.markdown());
     println!(
         "{} episodes × {} methods in {wall:.1} s ({:.1} episodes/s); written to {}",

@@ -12,7 +12,7 @@ use cmar_msgs::keys::{llm_alive, llm_chat};
 use cmar_node::Params;
 use cmar_runtime::service::{Service, ServiceClient};
 
-use crate::NetArgs;
+use crate::net::NetArgs;
 
 /// Serves until SIGINT/SIGTERM; `name` overrides `commonsense.gateway_name`.
 pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
@@ -21,7 +21,7 @@ pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
     let name = name.unwrap_or(&cfg.gateway_name).to_string();
     let llm = Arc::new(OpenAiReasoner::new(&cfg, None)?);
     let key = llm_chat(&name)?;
-    let config = crate::deploy::edge_config(net)?;
+    let config = crate::net::edge_config(net)?;
     let service = Service::open(
         config,
         &key,
@@ -53,7 +53,7 @@ pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
 pub fn robot_client(net: &NetArgs, params: &Params) -> Result<ServiceClient> {
     let name = &params.commonsense.gateway_name;
     Ok(ServiceClient::open(
-        crate::deploy::peer_config(net)?,
+        crate::net::peer_config(net)?,
         &llm_chat(name)?,
         &llm_alive(name)?,
     )?)

@@ -12,8 +12,8 @@ use cmar_node::Params;
 use cmar_sim::camera::{Camera, Geometry};
 use cmar_sim::World;
 
-use crate::eval_cmd::tour_poses;
-use crate::houses;
+use crate::eval::tour_poses;
+use cmar_harness::houses;
 
 #[derive(clap::Args, Debug)]
 pub struct RenderBenchArgs {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-use super::stats::paired;
+use crate::stats::paired;
 
 #[derive(clap::Args, Debug)]
 pub struct CompareArgs {

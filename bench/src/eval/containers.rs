@@ -80,7 +80,7 @@ pub fn confusion(scenes: &[Scene], role: &BTreeMap<String, ObjectRole>) -> Confu
 
 pub fn run(args: &ContainersArgs) -> Result<()> {
     let params = Params::load(&args.params)?;
-    let scenes = crate::houses::resolve(&args.houses, &params)?;
+    let scenes = cmar_harness::houses::resolve(&args.houses, &params)?;
     let reasoner = cmar_commonsense::from_params(&params.commonsense, None)?;
     let mut names: Vec<String> = scenes
         .iter()

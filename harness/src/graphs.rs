@@ -59,7 +59,7 @@ pub fn diag_nodes(keys: &Keys, args: &DiagArgs) -> Vec<Box<dyn Node>> {
 pub fn reasoner_for(
     planner: &str,
     params: &Params,
-    net: Option<&crate::NetArgs>,
+    net: Option<&crate::net::NetArgs>,
 ) -> Result<Option<Arc<dyn Reasoner>>> {
     if !needs_reasoner(planner) {
         return Ok(None);
@@ -68,7 +68,10 @@ pub fn reasoner_for(
 }
 
 /// The Reasoner of `commonsense.backend`, whatever the planner.
-pub fn build_reasoner(params: &Params, net: Option<&crate::NetArgs>) -> Result<Arc<dyn Reasoner>> {
+pub fn build_reasoner(
+    params: &Params,
+    net: Option<&crate::net::NetArgs>,
+) -> Result<Arc<dyn Reasoner>> {
     let gateway = match (params.commonsense.backend.as_str(), net) {
         ("gateway", Some(net)) => Some(crate::llm_gateway::robot_client(net, params)?),
         _ => None,

@@ -9,9 +9,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use super::stats::{bootstrap, mean, paired};
-use super::suite::SuiteEpisode;
-use crate::episode::Outcome;
+use crate::stats::{bootstrap, mean, paired};
+use crate::suite::SuiteEpisode;
+use cmar_harness::episode::Outcome;
 
 /// Figures the paper reports for IOS (Table III): SR %, SPL %, OI, DT m.
 const PAPER_IOS: &[(&str, [f64; 4])] = &[
@@ -390,8 +390,8 @@ pub fn write_all(dir: &Path, report: &Report, rows: &[EpisodeRow], wall_s: f64) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench::suite::SuiteEpisode;
-    use crate::episode::outcome;
+    use crate::suite::SuiteEpisode;
+    use cmar_harness::episode::outcome;
     use cmar_msgs::{GroundTruth, Pose2, TaskState, TaskStatus};
 
     fn gt(dt: f64, oi: u32, seen: bool, l: f64) -> GroundTruth {

@@ -19,7 +19,7 @@ use cmar_sim::{Episode, NODE_NAME};
 
 use crate::episode::{EpisodeArgs, Outcome};
 use crate::graphs;
-use crate::NetArgs;
+use crate::net::NetArgs;
 
 /// Which simulator plays the bridge.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -181,10 +181,10 @@ pub fn run_pybullet(
     let started = Instant::now();
     let mut net = args.net.clone();
     if net.endpoint.is_none() {
-        net.endpoint = Some(format!("tcp/127.0.0.1:{}", crate::episode::free_port()?));
+        net.endpoint = Some(format!("tcp/127.0.0.1:{}", crate::net::free_port()?));
     }
     let endpoint = net.endpoint.clone().unwrap_or_default();
-    let _router = crate::deploy::open_router(&net)?;
+    let _router = crate::net::open_router(&net)?;
     let keys = Keys::new(&params.robot.id)?;
     // The whole robot graph, the sim included, so every node knows who feeds whom; the
     // headless SimNode itself is not run: the Python process is `sim`.
@@ -209,7 +209,7 @@ pub fn run_pybullet(
             node,
             graph.clone(),
             keys.clone(),
-            crate::deploy::peer_config(&net)?,
+            crate::net::peer_config(&net)?,
             RunOptions::default(),
             stop.clone(),
         )?);
@@ -226,7 +226,7 @@ pub fn run_pybullet(
 /// `cmar up --bridge pybullet ...`: draws or loads the episode, runs it with the pybullet
 /// bridge and prints its metrics like `cmar episode`.
 pub fn run(args: &EpisodeArgs, bridge_args: &BridgeArgs) -> Result<()> {
-    let params = crate::deploy::load_params(&args.net.params)?;
+    let params = crate::net::load_params(&args.net.params)?;
     let episode = crate::episode::load_episode(args, &params)?;
     let outcome = run_pybullet(args, bridge_args, &params, &episode, &mut |_| {})?;
     if args.json {

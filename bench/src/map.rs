@@ -22,7 +22,7 @@ use cmar_sim::{Door, Object, ObjectKind, Room, Scene, Wall};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::eval_cmd::{integrate, map_by_tour, TourFrame};
+use crate::eval::{integrate, map_by_tour, TourFrame};
 
 #[derive(clap::Args, Debug)]
 pub struct MapBenchArgs {

@@ -6,6 +6,10 @@
 //! room's centre and on both sides of every door, all doors open) go through perception
 //! and mapping; the F3DSG is built from what perception reported.
 
+pub mod containers;
+pub mod overlap;
+pub mod segments;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -24,11 +28,14 @@ use cmar_sim::{Camera, Geometry, Scene, World};
 #[derive(clap::Subcommand, Debug)]
 pub enum EvalCommand {
     /// Table II: room segmentation purity on scene files.
+    #[command(after_help = "Example: cmar eval rooms --houses test")]
     Rooms(RoomsArgs),
     /// Table I: container classification by the Reasoner against the scene files.
-    Containers(crate::eval_containers::ContainersArgs),
+    #[command(after_help = "Example: cmar eval containers --houses test")]
+    Containers(crate::eval::containers::ContainersArgs),
     /// Independence of the worlds and the reasoner: top-receptacle agreement.
-    Overlap(crate::eval_overlap::OverlapArgs),
+    #[command(after_help = "Example: cmar eval overlap --verbose")]
+    Overlap(crate::eval::overlap::OverlapArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -250,8 +257,8 @@ pub fn evaluate_house(
         .open_layouts(params.cmar.open_layout_containers)
         .build(&objects, &door_topology)
         .map_err(|e| anyhow::anyhow!("building the F3DSG: {e}"))?;
-    let labelled_doors = crate::eval_segments::door_rooms(&d, &graph);
-    let refined = crate::eval_segments::area_refined(g, &d, &graph, &objects);
+    let labelled_doors = crate::eval::segments::door_rooms(&d, &graph);
+    let refined = crate::eval::segments::area_refined(g, &d, &graph, &objects);
     let (pr, nr) = purity(g, &refined.seg, scene);
     Ok(HouseResult {
         name: scene.name.clone(),
@@ -262,24 +269,24 @@ pub fn evaluate_house(
         doors: (pd, d.rooms, nd),
         constriction: (pc, c.rooms, nc),
         refined: (pr, refined.seg.rooms, nr),
-        doors_accuracy: crate::eval_segments::classification_accuracy(g, &labelled_doors, scene),
-        refined_accuracy: crate::eval_segments::classification_accuracy(g, &refined, scene),
+        doors_accuracy: crate::eval::segments::classification_accuracy(g, &labelled_doors, scene),
+        refined_accuracy: crate::eval::segments::classification_accuracy(g, &refined, scene),
     })
 }
 
 pub fn run(cmd: &EvalCommand) -> Result<()> {
     let args = match cmd {
         EvalCommand::Rooms(args) => args,
-        EvalCommand::Containers(args) => return crate::eval_containers::run(args),
-        EvalCommand::Overlap(args) => return crate::eval_overlap::run(args),
+        EvalCommand::Containers(args) => return crate::eval::containers::run(args),
+        EvalCommand::Overlap(args) => return crate::eval::overlap::run(args),
     };
     let params = Params::load(&args.params)?;
     let scenes = if args.houses.is_empty() {
         vec![cmar_sim::fixture_house()?]
     } else {
-        crate::houses::resolve(&args.houses, &params)?
+        cmar_harness::houses::resolve(&args.houses, &params)?
     };
-    let reasoner = crate::graphs::build_reasoner(&params, None)?;
+    let reasoner = cmar_harness::graphs::build_reasoner(&params, None)?;
     let mut results = Vec::new();
     for scene in &scenes {
         results

@@ -67,7 +67,7 @@ pub struct EpisodeArgs {
     #[arg(long)]
     pub render: Option<PathBuf>,
     #[command(flatten)]
-    pub net: crate::NetArgs,
+    pub net: crate::net::NetArgs,
 }
 
 /// The paper's metrics of one episode.
@@ -147,7 +147,7 @@ pub struct Trace {
     pub opened: Vec<String>,
 }
 
-pub(crate) fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
+pub fn load_episode(args: &EpisodeArgs, params: &Params) -> Result<Episode> {
     match &args.episode {
         Some(path) => Ok(Episode::load(path)?),
         None => {
@@ -262,11 +262,15 @@ pub fn run_lockstep(
 pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Result<Outcome> {
     let started = Instant::now();
     let mut net = args.net.clone();
-    let port = net.endpoint.is_none().then(free_port).transpose()?;
+    let port = net
+        .endpoint
+        .is_none()
+        .then(crate::net::free_port)
+        .transpose()?;
     if let Some(port) = port {
         net.endpoint = Some(format!("tcp/127.0.0.1:{port}"));
     }
-    let _router = crate::deploy::open_router(&net)?;
+    let _router = crate::net::open_router(&net)?;
     let keys = Keys::new(&params.robot.id)?;
     let nodes = graphs::robot_nodes(
         &keys,
@@ -287,7 +291,7 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
             node,
             graph.clone(),
             keys.clone(),
-            crate::deploy::peer_config(&net)?,
+            crate::net::peer_config(&net)?,
             RunOptions::default(),
             stop.clone(),
         )?);
@@ -300,21 +304,15 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     result
 }
 
-pub(crate) fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
-pub(crate) fn supervise(
-    net: &crate::NetArgs,
+pub fn supervise(
+    net: &crate::net::NetArgs,
     keys: &Keys,
     names: &[String],
     episode: &Episode,
     params: &Params,
     started: Instant,
 ) -> Result<Outcome> {
-    let observer = Observer::open(crate::deploy::edge_config(net)?, keys.clone(), "supervisor")?;
+    let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "supervisor")?;
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let alive = observer.alive_nodes(Duration::from_millis(500))?;
@@ -415,7 +413,7 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
 }
 
 pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
-    let params = crate::deploy::load_params(&args.net.params)?;
+    let params = crate::net::load_params(&args.net.params)?;
     let episode = load_episode(args, &params)?;
     let (outcome, trace) = match executor {
         Executor::Lockstep => {

@@ -1,0 +1,15 @@
+//! Running the robot graph: which nodes make it (`graphs`), one episode under the
+//! lockstep or the zenoh executor with its metrics (`episode`), the pybullet bridge as a
+//! child process (`pybullet`), the LLM gateway peer (`llm_gateway`), the zenoh configs a
+//! process uses (`net`), and the house sets and instruction table the commands read.
+//! The layers depend one way: `net` ← `llm_gateway` ← `graphs` ← `episode` ← `pybullet`.
+
+pub mod episode;
+pub mod graphs;
+pub mod houses;
+pub mod instructions;
+pub mod llm_gateway;
+pub mod net;
+pub mod pybullet;
+
+pub use net::NetArgs;
