@@ -7,6 +7,7 @@
 
 pub mod astar;
 pub mod bev;
+pub mod clearance;
 pub mod components;
 pub mod error;
 pub mod footprints;

@@ -29,6 +29,9 @@ use crate::grid::{supercover, CellXY, GridGeometry, N8_CCW};
 use crate::rowbits::pack64;
 use crate::thinning::{thin_tracked, ThinScratch};
 
+use crate::clearance::Blocked;
+pub use crate::clearance::{set_clearances, Clearances};
+
 /// Free cells within this distance (cells) of an obstacle are not skeleton candidates.
 pub const INFLATE_PX: f64 = 1.1;
 // The skeleton mask tests the 4-neighbours only, which is exact for this range.
@@ -149,44 +152,6 @@ pub fn build(bev: &Bev, s: &mut GraphScratch) -> VoronoiGraph {
     let (mut graph, clearances) = build_deferred(bev, s);
     clearances.fill(&mut graph);
     graph
-}
-
-/// The nodes' clearances, still to be computed: they need only the map and the node
-/// cells, and only the constriction segmentation reads them, so the rebuild finds them in
-/// the pool while it goes on with the door rooms and the footprints.
-pub struct Clearances<'a> {
-    blocked: &'a Blocked,
-    w: usize,
-    h: usize,
-    resolution: f64,
-    /// Crop index of each node's cell.
-    cells: Vec<usize>,
-}
-
-impl Clearances<'_> {
-    /// Distance to the nearest non-free crop cell of each node (metres; infinite if none).
-    pub fn compute(&self) -> Vec<f64> {
-        self.cells
-            .iter()
-            .map(|&i| {
-                clearance_sq(self.blocked, self.w, self.h, i)
-                    .map_or(f64::INFINITY, |d2| (d2 as f64).sqrt() * self.resolution)
-            })
-            .collect()
-    }
-
-    /// Writes [`Self::compute`]'s values into `graph`, whose nodes these are.
-    pub fn fill(&self, graph: &mut VoronoiGraph) {
-        set_clearances(graph, self.compute());
-    }
-}
-
-/// Writes one clearance per node, in node order.
-pub fn set_clearances(graph: &mut VoronoiGraph, clearances: Vec<f64>) {
-    debug_assert_eq!(graph.nodes.len(), clearances.len());
-    for (n, c) in graph.nodes.iter_mut().zip(clearances) {
-        n.clearance = c;
-    }
 }
 
 /// As [`build`], with every node's clearance NaN until [`Clearances`] are filled in.
@@ -535,68 +500,6 @@ fn skeleton_row(free: &[bool], w: usize, h: usize, r: usize, out: &mut [bool]) {
     }
 }
 
-/// The crop's non-free cells, one bit per cell and whole words per row, for the nodes'
-/// clearance: a row's nearest non-free cell to a column is a few word operations away,
-/// where a table of every cell's distance along its row took a pass over the crop.
-#[derive(Debug, Clone, Default)]
-struct Blocked {
-    /// Words per row.
-    words: usize,
-    bits: Vec<u64>,
-}
-
-impl Blocked {
-    fn build(&mut self, free: &[bool], w: usize) {
-        self.words = w.div_ceil(64);
-        self.bits.clear();
-        for row in free.chunks(w) {
-            for chunk in row.chunks(64) {
-                // Bits past the row's end are no cells: not blocked.
-                let cells = u64::MAX >> (64 - chunk.len());
-                self.bits.push(!pack64(chunk) & cells);
-            }
-        }
-    }
-
-    /// Distance (cells) along row `r` from column `c` to the row's nearest non-free cell,
-    /// if one lies within `limit`.
-    fn gap(&self, r: usize, c: usize, limit: usize) -> Option<usize> {
-        let row = &self.bits[r * self.words..(r + 1) * self.words];
-        let k0 = c / 64;
-        let mut right = None;
-        let (mut k, mut word) = (k0, row[k0] & (!0u64 << (c % 64)));
-        loop {
-            if word != 0 {
-                right = Some(k * 64 + word.trailing_zeros() as usize - c);
-                break;
-            }
-            k += 1;
-            if k == row.len() || k * 64 - c > limit {
-                break;
-            }
-            word = row[k];
-        }
-        let mut left = None;
-        let (mut k, mut word) = (k0, row[k0] & (!0u64 >> (63 - c % 64)));
-        loop {
-            if word != 0 {
-                left = Some(c - (k * 64 + 63 - word.leading_zeros() as usize));
-                break;
-            }
-            if k == 0 || c + 1 - k * 64 > limit {
-                break;
-            }
-            k -= 1;
-            word = row[k];
-        }
-        let g = match (left, right) {
-            (Some(a), Some(b)) => a.min(b),
-            (a, b) => a.or(b)?,
-        };
-        (g <= limit).then_some(g)
-    }
-}
-
 /// Distance between two pixels, most often 8-neighbours: those from a table (1 or √2,
 /// which is what `hypot` gives for them, bit for bit), others by `hypot`, which is slow.
 fn pixel_step(a: (f64, f64), b: (f64, f64)) -> f64 {
@@ -607,34 +510,6 @@ fn pixel_step(a: (f64, f64), b: (f64, f64)) -> f64 {
         (1.0, 1.0) => std::f64::consts::SQRT_2,
         _ => dx.hypot(dy),
     }
-}
-
-/// Squared distance (cells) from crop cell `i` to the nearest non-free crop cell (cells
-/// beyond the crop do not count, as in scipy's distance transform), `None` if there is
-/// none. Exact: rows are read outwards from the cell's own, each only as far along as
-/// could still beat the best so far, until a row is itself farther than that.
-fn clearance_sq(blocked: &Blocked, w: usize, h: usize, i: usize) -> Option<u64> {
-    let (c, r) = (i % w, i / w);
-    let mut best: Option<u64> = None;
-    for dy in 0..=r.max(h - 1 - r) {
-        let dy2 = (dy * dy) as u64;
-        // Columns farther than this cannot beat `best` on this row.
-        let limit = match best {
-            Some(b) if b <= dy2 => break,
-            Some(b) => (b - dy2 - 1).isqrt() as usize,
-            None => w,
-        };
-        let rows = [r.checked_sub(dy), (dy > 0 && r + dy < h).then_some(r + dy)];
-        for row in rows.into_iter().flatten() {
-            if let Some(g) = blocked.gap(row, c, limit) {
-                let d2 = dy2 + (g as u64).pow(2);
-                if best.is_none_or(|b| d2 < b) {
-                    best = Some(d2);
-                }
-            }
-        }
-    }
-    best
 }
 
 /// Pushes the chain indices after `a` up to `b` (included), splitting at midpoints while
@@ -666,31 +541,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn clearance_matches_brute_force_on_a_scattered_grid() {
-        // Deterministic scatters of non-free cells, dense and sparse (far nearest cells),
-        // in crops narrower than a word and wider than two.
-        for (w, h, period) in [
-            (23usize, 17usize, 37),
-            (23, 17, 211),
-            (150, 9, 97),
-            (150, 9, 1201),
-        ] {
-            let free: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % period != 0).collect();
-            let mut blocked = Blocked::default();
-            blocked.build(&free, w);
-            for i in 0..w * h {
-                let (c, r) = ((i % w) as i64, (i / w) as i64);
-                let brute = (0..w * h)
-                    .filter(|&j| !free[j])
-                    .map(|j| ((j % w) as i64 - c).pow(2) + ((j / w) as i64 - r).pow(2))
-                    .min()
-                    .map(|d| d as u64);
-                assert_eq!(clearance_sq(&blocked, w, h, i), brute, "cell ({c}, {r})");
-            }
-        }
-    }
-
-    #[test]
     fn pixel_steps_are_hypot_bit_for_bit() {
         for dx in -3i32..=3 {
             for dy in -3i32..=3 {
@@ -699,12 +549,5 @@ mod tests {
                 assert_eq!(pixel_step(a, b).to_bits(), want.to_bits(), "({dx}, {dy})");
             }
         }
-    }
-
-    #[test]
-    fn clearance_of_an_all_free_crop_is_none() {
-        let mut blocked = Blocked::default();
-        blocked.build(&[true; 6], 3);
-        assert_eq!(clearance_sq(&blocked, 3, 2, 4), None);
     }
 }

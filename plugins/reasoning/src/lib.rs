@@ -14,15 +14,17 @@ pub mod node;
 pub mod oracle;
 pub mod planner;
 pub mod random;
+pub mod registry;
 pub mod target;
 
 pub use cmar::{CmarOptions, CmarPlanner, ContainerOrder};
 pub use greedy::GreedyPlanner;
-pub use node::{needs_reasoner, planner_by_name, PlannerNode, UnknownPlanner, PLANNERS};
+pub use node::PlannerNode;
 pub use oracle::{OracleError, PathOracle, TableOracle};
 pub use planner::{
     candidates, Action, Belief, Blacklist, Candidate, Decision, Outcome, PlanError, Planner,
     StepRecord, Usage, NOTHING_LEFT,
 };
 pub use random::RandomPlanner;
+pub use registry::{needs_reasoner, planner_by_name, UnknownPlanner, PLANNERS};
 pub use target::{category_matches, first_seen_target, matches_target, normalize_category};

@@ -1,5 +1,7 @@
 //! Planner-node tests over the lockstep executor with a fake world and a fake actuation.
 
+use crate::registry::{planner_by_name, UnknownPlanner};
+
 use std::sync::Arc;
 
 use cmar_msgs::{

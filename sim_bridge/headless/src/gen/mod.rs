@@ -4,6 +4,7 @@
 //! receptacles with movables from the world placement model (`placement`). Same seed,
 //! same house.
 
+mod catalogue;
 pub mod furnish;
 pub mod layout;
 
