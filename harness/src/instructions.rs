@@ -57,7 +57,8 @@ mod tests {
     use super::*;
 
     fn table() -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("config/instructions.toml")
+        // The repository root, one above this crate.
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/instructions.toml")
     }
 
     #[test]
