@@ -199,9 +199,9 @@ pub fn run_schema(schema: Schema, format: Format, cases: u64, seed: u64) -> Fuzz
             msg,
             ..base.clone()
         };
-        if let Ok((_, bytes)) = encode(&s, format) {
-            seeds.push(bytes);
-        }
+        // Every sample encodes (serde_json writes a NaN as null, which then fails to decode).
+        let (_, bytes) = encode(&s, format).expect("every sample encodes");
+        seeds.push(bytes);
     }
     let encoding = crate::WireEncoding::new(format, schema).to_string();
     // The path nodes take: camera frames and blobs decode from a shared payload.

@@ -426,13 +426,7 @@ impl Shell {
                         (Some(s.msg), required)
                     }
                     Err(e) => {
-                        self.rejects.decode(
-                            &self.name,
-                            &self.keys,
-                            &key,
-                            &encoding.to_string(),
-                            &bytes,
-                        );
+                        self.rejects.reject(&self.name, &key, &e.to_string());
                         let _ = query.reply_err(format!("bad request on {key}: {e}")).wait();
                         return;
                     }
