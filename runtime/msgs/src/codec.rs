@@ -176,6 +176,7 @@ pub fn encode(s: &Stamped, format: Format) -> Result<(WireEncoding, Vec<u8>), Co
         Msg::GroundTruth(b) => enc(s, b, format),
         Msg::Blob(b) => enc(s, b, format),
         Msg::TickDone(b) => enc(s, b, format),
+        Msg::Safety(b) => enc(s, b, format),
     }?;
     Ok((WireEncoding::new(format, s.msg.schema()), bytes))
 }
@@ -262,6 +263,7 @@ pub fn decode(
         Schema::GroundTruth => dec(bytes, enc, Msg::GroundTruth),
         Schema::Blob => dec(bytes, enc, Msg::Blob),
         Schema::TickDone => dec(bytes, enc, Msg::TickDone),
+        Schema::Safety => dec(bytes, enc, Msg::Safety),
     }
 }
 

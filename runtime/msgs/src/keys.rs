@@ -19,6 +19,8 @@
 //! | `actuation/status`           | ActuationStatus   | actuation              |
 //! | `task/request`               | TaskRequest       | operator / supervisor  |
 //! | `task/status`                | TaskStatus        | reasoning              |
+//! | `safety/estop`               | Safety            | operator               |
+//! | `safety/status`              | Safety            | bridge                 |
 //! | `sim/control` (queryable)    | SimControl → SimReply | bridge only        |
 //! | `sim/ground_truth` (queryable)| → GroundTruth    | bridge only (metrics)  |
 //! | `tick/<node>`                | TickDone          | every node             |
@@ -58,10 +60,11 @@ pub enum Schema {
     GroundTruth,
     Blob,
     TickDone,
+    Safety,
 }
 
 impl Schema {
-    pub const ALL: [Schema; 21] = [
+    pub const ALL: [Schema; 22] = [
         Schema::CameraFrame,
         Schema::Odometry,
         Schema::ContainerView,
@@ -83,6 +86,7 @@ impl Schema {
         Schema::GroundTruth,
         Schema::Blob,
         Schema::TickDone,
+        Schema::Safety,
     ];
 
     /// The schema's name on the wire, e.g. `cmar.Odometry`.
@@ -109,6 +113,7 @@ impl Schema {
             Schema::GroundTruth => "cmar.GroundTruth",
             Schema::Blob => "cmar.Blob",
             Schema::TickDone => "cmar.TickDone",
+            Schema::Safety => "cmar.Safety",
         }
     }
 
@@ -171,6 +176,8 @@ const TOPICS: &[(&str, Schema)] = &[
     ("actuation/status", Schema::ActuationStatus),
     ("task/request", Schema::TaskRequest),
     ("task/status", Schema::TaskStatus),
+    ("safety/estop", Schema::Safety),
+    ("safety/status", Schema::Safety),
 ];
 
 impl Keys {
@@ -234,6 +241,14 @@ impl Keys {
     }
     pub fn task_status(&self) -> String {
         self.key("task/status")
+    }
+    /// An operator's emergency stop: the bridge stops the base while it is engaged.
+    pub fn estop(&self) -> String {
+        self.key("safety/estop")
+    }
+    /// The bridge's safety state: whether it is holding the base stopped, and why.
+    pub fn safety_status(&self) -> String {
+        self.key("safety/status")
     }
     pub fn sim_control(&self) -> String {
         self.key("sim/control")

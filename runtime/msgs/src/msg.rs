@@ -30,6 +30,7 @@ pub enum Msg {
     GroundTruth(GroundTruth),
     Blob(Blob),
     TickDone(TickDone),
+    Safety(Safety),
 }
 
 impl Msg {
@@ -56,6 +57,7 @@ impl Msg {
             Msg::GroundTruth(_) => Schema::GroundTruth,
             Msg::Blob(_) => Schema::Blob,
             Msg::TickDone(_) => Schema::TickDone,
+            Msg::Safety(_) => Schema::Safety,
         }
     }
 }

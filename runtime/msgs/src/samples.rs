@@ -213,6 +213,11 @@ pub fn sample(schema: Schema) -> Msg {
         Schema::Blob => Msg::Blob(Blob {
             bytes: vec![1, 2, 3, 4].into(),
         }),
+        Schema::Safety => Msg::Safety(Safety {
+            stamp: 12.5,
+            stopped: true,
+            reason: "operator".into(),
+        }),
         Schema::TickDone => Msg::TickDone(TickDone {
             node: "sim".into(),
             counts: vec![("cmar/r/sensors/odom".into(), 1)],
@@ -350,6 +355,14 @@ pub fn broken(schema: Schema) -> Vec<(Msg, &'static str)> {
                 ..GroundTruth::default()
             }),
             "distance_travelled is -inf",
+        )],
+        Schema::Safety => vec![(
+            Msg::Safety(Safety {
+                stamp: nan,
+                stopped: true,
+                reason: String::new(),
+            }),
+            "stamp is NaN",
         )],
         Schema::PlanDecision
         | Schema::SceneGraph

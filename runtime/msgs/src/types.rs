@@ -368,6 +368,17 @@ impl TaskState {
     }
 }
 
+/// A safety state: on `safety/estop` an operator's emergency stop (engaged or released),
+/// on `safety/status` whether the bridge holds the base stopped and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Safety {
+    /// Wall-clock seconds of the sender.
+    pub stamp: f64,
+    pub stopped: bool,
+    /// Who engaged the stop, or why the base is held ("camera stale for 1.2 s").
+    pub reason: String,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskStatus {
     pub state: TaskState,

@@ -30,6 +30,7 @@ pub fn check(msg: &Msg) -> Result<(), String> {
         Msg::CmdVel(c) => cmd_vel(c),
         Msg::ActuationStatus(s) => finite_non_negative("driven", s.driven),
         Msg::GroundTruth(g) => ground_truth(g),
+        Msg::Safety(s) => stamp(s.stamp),
         Msg::PlanDecision(_)
         | Msg::SceneGraph(_)
         | Msg::Articulate(_)

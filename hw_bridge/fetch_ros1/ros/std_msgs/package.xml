@@ -1,0 +1,8 @@
+<?xml version="1.0"?>
+<package format="2">
+  <name>std_msgs</name>
+  <version>0.0.0</version>
+  <description>The std_msgs definitions cmar uses, copied from Debian's ros-std-msgs package.</description>
+  <maintainer email="none@example.invalid">cmar</maintainer>
+  <license>BSD-3-Clause</license>
+</package>

@@ -1,0 +1,692 @@
+//! The ROS 1 shell: one roslibrust node on its own tokio runtime, the only code here that
+//! does I/O. Tasks, each with one job: the camera (pair RGB and depth, add intrinsics and
+//! the optical frame's pose, make a `CameraFrame`), odometry, the transform tree, the
+//! open-container action client, and the watchdog that alone publishes `/cmd_vel`.
+//! Results go to the cmar node through a `Link`; a bad ROS message is counted and logged
+//! once per topic, never a panic.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, Context, Result};
+use cmar_msgs::{Aabb3, ContainerView, Intrinsics, Msg, Safety};
+use roslibrust::ros1::{NodeHandle, Publisher};
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+use crate::config::{FetchRos1Config, PoseSource};
+use crate::convert;
+use crate::pairing::Pairer;
+use crate::ros::{
+    actionlib_msgs, cmar_msgs as ros_cmar, geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs,
+};
+use crate::safety::{Inputs, Watchdog};
+use crate::tf::TfTree;
+
+/// How often the watchdog checks (the stop latency is the command timeout plus this).
+const CHECK_EVERY: Duration = Duration::from_millis(5);
+/// How long joining the ROS master may take.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Something the graph asks of the robot.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ToRos {
+    /// A base command (linear m/s, angular rad/s), before the bridge's limits.
+    Command([f64; 2]),
+    /// The e-stop engaged (by whom) or released (None).
+    EStop(Option<String>),
+    Open(OpenRequest),
+}
+
+/// An open request with what perception knows of the container.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OpenRequest {
+    pub instance: u32,
+    pub category: String,
+    pub bbox: Aabb3,
+}
+
+/// The node's end of the shell: messages to publish and requests to send.
+#[derive(Clone)]
+pub struct Link {
+    inner: Arc<LinkInner>,
+}
+
+struct LinkInner {
+    out: Mutex<VecDeque<Msg>>,
+    to_ros: mpsc::UnboundedSender<ToRos>,
+    failed: Mutex<Option<String>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panicked holder cannot leave these plain queues inconsistent.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Link {
+    fn new() -> (Self, mpsc::UnboundedReceiver<ToRos>) {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let link = Self {
+            inner: Arc::new(LinkInner {
+                out: Mutex::new(VecDeque::new()),
+                to_ros: tx,
+                failed: Mutex::new(None),
+            }),
+        };
+        (link, rx)
+    }
+
+    pub fn send(&self, request: ToRos) {
+        // The shell only goes away on shutdown; a request then has nowhere to go.
+        let _ = self.inner.to_ros.send(request);
+    }
+
+    pub fn drain(&self) -> Vec<Msg> {
+        lock(&self.inner.out).drain(..).collect()
+    }
+
+    pub fn has_output(&self) -> bool {
+        !lock(&self.inner.out).is_empty()
+    }
+
+    /// Why the shell stopped working, if it did.
+    pub fn failed(&self) -> Option<String> {
+        lock(&self.inner.failed).clone()
+    }
+
+    fn push(&self, msg: Msg) {
+        lock(&self.inner.out).push_back(msg);
+    }
+
+    fn fail(&self, reason: String) {
+        lock(&self.inner.failed).get_or_insert(reason);
+    }
+}
+
+/// Counts of what the shell received, dropped and sent, for the benchmark and the logs.
+#[derive(Debug, Default)]
+pub struct Counters {
+    pub frames: AtomicU64,
+    pub odometry: AtomicU64,
+    pub bad_messages: AtomicU64,
+    pub twists: AtomicU64,
+    pub unpaired: AtomicU64,
+}
+
+/// The running shell; dropping it (or `stop`) sends a zero Twist and leaves the ROS graph.
+pub struct Shell {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    pub counters: Arc<Counters>,
+}
+
+impl Shell {
+    /// Joins the ROS master and starts every task. Fails if the master does not answer.
+    pub fn start(config: FetchRos1Config) -> Result<(Shell, Link)> {
+        let (link, rx) = Link::new();
+        let stop = Arc::new(AtomicBool::new(false));
+        let counters = Arc::new(Counters::default());
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .thread_name("fetch-ros1")
+            .build()
+            .context("starting the ROS shell's runtime")?;
+        let master = config.ros.master.clone();
+        let nh = runtime
+            .block_on(async {
+                tokio::time::timeout(
+                    CONNECT_TIMEOUT,
+                    NodeHandle::new(&master, &config.ros.node_name),
+                )
+                .await
+            })
+            .map_err(|_| {
+                anyhow!("the ROS master at {master} did not answer within {CONNECT_TIMEOUT:?}")
+            })?
+            .map_err(|e| anyhow!("joining the ROS master at {master}: {e}"))?;
+        let tasks = Tasks {
+            nh,
+            config,
+            link: link.clone(),
+            stop: stop.clone(),
+            counters: counters.clone(),
+            clock: Clock::new(),
+            tf: Arc::new(Mutex::new(TfTree::default())),
+            inputs: Arc::new(Mutex::new(Inputs::default())),
+        };
+        runtime
+            .block_on(tasks.clone().advertise_and_subscribe(rx))
+            .context("setting up the ROS topics")?;
+        let s = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("fetch-ros1-shell".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    while !s.load(Ordering::SeqCst) {
+                        tokio::time::sleep(Duration::from_millis(20)).await;
+                    }
+                    // Let the watchdog send its last zero before the runtime goes.
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                });
+                runtime.shutdown_timeout(Duration::from_millis(200));
+            })
+            .context("starting the ROS shell thread")?;
+        Ok((
+            Shell {
+                stop,
+                thread: Some(thread),
+                counters,
+            },
+            link,
+        ))
+    }
+
+    pub fn stop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Shell {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Monotonic seconds since the shell started, and the wall-clock offset of ROS stamps.
+#[derive(Clone, Copy)]
+struct Clock {
+    start: Instant,
+    unix_at_start: f64,
+}
+
+impl Clock {
+    fn new() -> Self {
+        let unix = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        Self {
+            start: Instant::now(),
+            unix_at_start: unix,
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// A ROS stamp as seconds of this run (the arrival time when the stamp is unset).
+    fn stamp(&self, h: &std_msgs::Header) -> f64 {
+        let s = convert::stamp(h);
+        if s > 0.0 {
+            s - self.unix_at_start
+        } else {
+            self.now()
+        }
+    }
+}
+
+#[derive(Clone)]
+struct Tasks {
+    nh: NodeHandle,
+    config: FetchRos1Config,
+    link: Link,
+    stop: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    clock: Clock,
+    tf: Arc<Mutex<TfTree>>,
+    inputs: Arc<Mutex<Inputs>>,
+}
+
+/// Logs a topic's first bad message and counts every one.
+struct BadLog {
+    seen: BTreeMap<String, u64>,
+}
+
+impl BadLog {
+    fn new() -> Self {
+        Self {
+            seen: BTreeMap::new(),
+        }
+    }
+
+    fn bad(&mut self, counters: &Counters, topic: &str, problem: &str) {
+        counters.bad_messages.fetch_add(1, Ordering::Relaxed);
+        let n = self.seen.entry(topic.to_string()).or_insert(0);
+        if *n == 0 {
+            warn!(
+                topic,
+                "dropped a message: {problem} (further ones are counted)"
+            );
+        }
+        *n += 1;
+    }
+}
+
+impl Tasks {
+    async fn advertise_and_subscribe(self, rx: mpsc::UnboundedReceiver<ToRos>) -> Result<()> {
+        let c = &self.config;
+        let nh = &self.nh;
+        let twist: Publisher<geometry_msgs::Twist> = nh
+            .advertise(&c.base.cmd_vel, 1, false)
+            .await
+            .map_err(|e| anyhow!("advertising {}: {e}", c.base.cmd_vel))?;
+        let open_goal: Publisher<ros_cmar::OpenContainerActionGoal> = nh
+            .advertise(&format!("{}/goal", c.open.action), 4, false)
+            .await
+            .map_err(|e| anyhow!("advertising {}/goal: {e}", c.open.action))?;
+        let open_cancel: Publisher<actionlib_msgs::GoalID> = nh
+            .advertise(&format!("{}/cancel", c.open.action), 4, false)
+            .await
+            .map_err(|e| anyhow!("advertising {}/cancel: {e}", c.open.action))?;
+        let open_result = nh
+            .subscribe::<ros_cmar::OpenContainerActionResult>(
+                &format!("{}/result", c.open.action),
+                4,
+            )
+            .await
+            .map_err(|e| anyhow!("subscribing {}/result: {e}", c.open.action))?;
+        let rgb = nh
+            .subscribe::<sensor_msgs::Image>(&c.camera.rgb, 2)
+            .await
+            .map_err(|e| anyhow!("subscribing {}: {e}", c.camera.rgb))?;
+        let (depth_topic, depth_info_topic) = c.depth_topics();
+        let depth = nh
+            .subscribe::<sensor_msgs::Image>(depth_topic, 2)
+            .await
+            .map_err(|e| anyhow!("subscribing {depth_topic}: {e}"))?;
+        let rgb_info = nh
+            .subscribe::<sensor_msgs::CameraInfo>(&c.camera.rgb_info, 2)
+            .await
+            .map_err(|e| anyhow!("subscribing {}: {e}", c.camera.rgb_info))?;
+        let depth_info = match depth_info_topic {
+            Some(t) => Some(
+                nh.subscribe::<sensor_msgs::CameraInfo>(t, 2)
+                    .await
+                    .map_err(|e| anyhow!("subscribing {t}: {e}"))?,
+            ),
+            None => None,
+        };
+        let odom = nh
+            .subscribe::<nav_msgs::Odometry>(&c.pose.odom, 10)
+            .await
+            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.odom))?;
+        let tf = nh
+            .subscribe::<tf2_msgs::TFMessage>(&c.pose.tf, 50)
+            .await
+            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.tf))?;
+        let tf_static = nh
+            .subscribe::<tf2_msgs::TFMessage>(&c.pose.tf_static, 10)
+            .await
+            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.tf_static))?;
+        info!(master = %c.ros.master, "ROS shell up as /{}", c.ros.node_name);
+
+        tokio::spawn(self.clone().watchdog(twist));
+        tokio::spawn(self.clone().transforms(tf, c.pose.tf.clone()));
+        tokio::spawn(self.clone().transforms(tf_static, c.pose.tf_static.clone()));
+        tokio::spawn(self.clone().odometry(odom));
+        tokio::spawn(self.clone().camera(rgb, depth, rgb_info, depth_info));
+        tokio::spawn(
+            self.clone()
+                .requests(rx, open_goal, open_cancel, open_result),
+        );
+        Ok(())
+    }
+
+    /// The one publisher of `/cmd_vel`.
+    async fn watchdog(self, twist: Publisher<geometry_msgs::Twist>) {
+        let mut dog = Watchdog::new(&self.config.base, &self.config.safety);
+        let mut tick = tokio::time::interval(CHECK_EVERY);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut said: Option<Option<String>> = None;
+        loop {
+            tick.tick().await;
+            let now = self.clock.now();
+            let stopping = self.stop.load(Ordering::SeqCst);
+            let out = {
+                let mut inputs = lock(&self.inputs).clone();
+                if stopping {
+                    inputs.estop = Some("the bridge is shutting down".into());
+                }
+                dog.step(now, &inputs)
+            };
+            if let Some(v) = out {
+                match twist.publish(&convert::twist(v)).await {
+                    Ok(()) => {
+                        self.counters.twists.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => warn!("publishing {}: {e}", self.config.base.cmd_vel),
+                }
+            }
+            let holding = dog.holding().map(|h| h.to_string());
+            if said.as_ref() != Some(&holding) {
+                match &holding {
+                    Some(why) => info!("base held: {why}"),
+                    None => info!("base released: commands flow"),
+                }
+                self.link.push(Msg::Safety(Safety {
+                    stamp: now,
+                    stopped: holding.is_some(),
+                    reason: holding.clone().unwrap_or_default(),
+                }));
+                said = Some(holding);
+            }
+            if stopping {
+                return;
+            }
+        }
+    }
+
+    async fn transforms(
+        self,
+        mut sub: roslibrust::ros1::Subscriber<tf2_msgs::TFMessage>,
+        topic: String,
+    ) {
+        let mut bad = BadLog::new();
+        while let Some(m) = sub.next().await {
+            let msg = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    bad.bad(&self.counters, &topic, &e.to_string());
+                    continue;
+                }
+            };
+            let mut tree = lock(&self.tf);
+            for t in &msg.transforms {
+                let (tr, q) = (&t.transform.translation, &t.transform.rotation);
+                if let Err(e) = tree.set(
+                    &t.header.frame_id,
+                    &t.child_frame_id,
+                    [tr.x, tr.y, tr.z],
+                    [q.x, q.y, q.z, q.w],
+                    self.clock.stamp(&t.header),
+                ) {
+                    bad.bad(&self.counters, &topic, &e.to_string());
+                }
+            }
+        }
+    }
+
+    /// The map frame to publish in: the configured map frame when tf connects it, else
+    /// the odometry frame (no localisation running: odometry is the map).
+    fn world_frame(&self, tree: &TfTree) -> String {
+        let p = &self.config.pose;
+        if tree.has(&p.odom_frame) || p.source == PoseSource::Tf {
+            p.map_frame.clone()
+        } else {
+            p.odom_frame.clone()
+        }
+    }
+
+    async fn odometry(self, mut sub: roslibrust::ros1::Subscriber<nav_msgs::Odometry>) {
+        let topic = self.config.pose.odom.clone();
+        let mut bad = BadLog::new();
+        while let Some(m) = sub.next().await {
+            let msg = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    bad.bad(&self.counters, &topic, &e.to_string());
+                    continue;
+                }
+            };
+            let stamp = self.clock.stamp(&msg.header);
+            let p = &self.config.pose;
+            let result = {
+                let tree = lock(&self.tf);
+                match p.source {
+                    PoseSource::Odom => {
+                        let map_from_odom = tree.lookup(&p.map_frame, &p.odom_frame).ok();
+                        convert::odometry(&msg, map_from_odom.as_ref().map(|(m, _)| m), stamp)
+                    }
+                    PoseSource::Tf => tree
+                        .lookup(&p.map_frame, &p.base_frame)
+                        .map_err(|e| e.to_string())
+                        .and_then(|(pose, _)| {
+                            let mut o = convert::odometry(&msg, None, stamp)?;
+                            o.pose = convert::pose2(&pose);
+                            Ok(o)
+                        }),
+                }
+            };
+            match result {
+                Ok(o) => {
+                    lock(&self.inputs).odom = Some(self.clock.now());
+                    self.counters.odometry.fetch_add(1, Ordering::Relaxed);
+                    self.link.push(Msg::Odometry(o));
+                }
+                Err(e) => bad.bad(&self.counters, &topic, &e),
+            }
+        }
+    }
+
+    async fn camera(
+        self,
+        mut rgb: roslibrust::ros1::Subscriber<sensor_msgs::Image>,
+        mut depth: roslibrust::ros1::Subscriber<sensor_msgs::Image>,
+        mut rgb_info: roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>,
+        mut depth_info: Option<roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>>,
+    ) {
+        let c = self.config.camera.clone();
+        let mut bad = BadLog::new();
+        let mut pairer: Pairer<sensor_msgs::Image, sensor_msgs::Image> = Pairer::new(c.pair_slop_s);
+        let mut k_rgb: Option<Intrinsics> = None;
+        let mut k_depth: Option<Intrinsics> = None;
+        let mut seq = 0u64;
+        let wants_depth_info = depth_info.is_some();
+        loop {
+            let pair = tokio::select! {
+                m = rgb.next() => match m {
+                    Some(Ok(img)) => { let s = self.clock.stamp(&img.header); pairer.push_left(s, img) }
+                    Some(Err(e)) => { bad.bad(&self.counters, &c.rgb, &e.to_string()); None }
+                    None => return,
+                },
+                m = depth.next() => match m {
+                    Some(Ok(img)) => { let s = self.clock.stamp(&img.header); pairer.push_right(s, img) }
+                    Some(Err(e)) => { bad.bad(&self.counters, "depth", &e.to_string()); None }
+                    None => return,
+                },
+                m = rgb_info.next() => {
+                    match m {
+                        Some(Ok(info)) => match convert::intrinsics(&info) {
+                            Ok(k) => k_rgb = Some(k),
+                            Err(e) => bad.bad(&self.counters, &c.rgb_info, &e),
+                        },
+                        Some(Err(e)) => bad.bad(&self.counters, &c.rgb_info, &e.to_string()),
+                        None => return,
+                    }
+                    None
+                },
+                m = next_info(&mut depth_info) => {
+                    match m {
+                        Some(Ok(info)) => match convert::intrinsics(&info) {
+                            Ok(k) => k_depth = Some(k),
+                            Err(e) => bad.bad(&self.counters, &c.depth_downsampled_info, &e),
+                        },
+                        Some(Err(e)) => bad.bad(&self.counters, &c.depth_downsampled_info, &e.to_string()),
+                        None => return,
+                    }
+                    None
+                },
+            };
+            self.counters
+                .unpaired
+                .store(pairer.dropped(), Ordering::Relaxed);
+            let Some((stamp, rgb_img, depth_img)) = pair else {
+                continue;
+            };
+            let Some(k) = k_rgb else {
+                bad.bad(
+                    &self.counters,
+                    &c.rgb_info,
+                    "no camera_info yet: frame dropped",
+                );
+                continue;
+            };
+            if wants_depth_info && k_depth.is_none() {
+                bad.bad(
+                    &self.counters,
+                    &c.depth_downsampled_info,
+                    "no camera_info yet: frame dropped",
+                );
+                continue;
+            }
+            let pose = {
+                let tree = lock(&self.tf);
+                let world = self.world_frame(&tree);
+                tree.lookup(&world, &c.optical_frame)
+            };
+            let pose = match pose {
+                Ok((p, _)) => convert::pose3(&p),
+                Err(e) => {
+                    bad.bad(
+                        &self.counters,
+                        &c.optical_frame,
+                        &format!("camera pose: {e}"),
+                    );
+                    continue;
+                }
+            };
+            match convert::camera_frame(seq, stamp, &rgb_img, &depth_img, k, k_depth, pose) {
+                Ok(frame) => {
+                    seq += 1;
+                    lock(&self.inputs).camera = Some(self.clock.now());
+                    self.counters.frames.fetch_add(1, Ordering::Relaxed);
+                    self.link.push(Msg::CameraFrame(convert::shared(frame)));
+                }
+                Err(e) => bad.bad(&self.counters, &c.rgb, &e.to_string()),
+            }
+        }
+    }
+
+    /// Commands, e-stops and opens from the graph; open goals and their results.
+    async fn requests(
+        self,
+        mut rx: mpsc::UnboundedReceiver<ToRos>,
+        goal: Publisher<ros_cmar::OpenContainerActionGoal>,
+        cancel: Publisher<actionlib_msgs::GoalID>,
+        mut result: roslibrust::ros1::Subscriber<ros_cmar::OpenContainerActionResult>,
+    ) {
+        let open = self.config.open.clone();
+        let mut bad = BadLog::new();
+        // goal id -> (instance, deadline)
+        let mut pending: BTreeMap<String, (u32, f64)> = BTreeMap::new();
+        let mut goals = 0u64;
+        let mut sweep = tokio::time::interval(Duration::from_millis(100));
+        loop {
+            tokio::select! {
+                r = rx.recv() => match r {
+                    Some(ToRos::Command(v)) => {
+                        lock(&self.inputs).command = Some((self.clock.now(), v));
+                    }
+                    Some(ToRos::EStop(by)) => {
+                        lock(&self.inputs).estop = by;
+                    }
+                    Some(ToRos::Open(req)) => {
+                        goals += 1;
+                        let id = format!("cmar-open-{}-{goals}", req.instance);
+                        let msg = open_goal(&id, &req);
+                        match goal.publish(&msg).await {
+                            Ok(()) => {
+                                pending.insert(id, (req.instance, self.clock.now() + open.timeout_s));
+                            }
+                            Err(e) => {
+                                warn!("sending the open goal for {}: {e}", req.instance);
+                                self.opened(req.instance, false);
+                            }
+                        }
+                    }
+                    None => {
+                        self.link.fail("the node's end of the link closed".into());
+                        return;
+                    }
+                },
+                m = result.next() => match m {
+                    Some(Ok(r)) => {
+                        if let Some((instance, _)) = pending.remove(&r.status.goal_id.id) {
+                            // 3 = SUCCEEDED; anything else, or a skill that says it did
+                            // not open it, is a failure: never assumed open.
+                            let ok = r.status.status == 3 && r.result.opened;
+                            if !ok {
+                                info!(instance, status = r.status.status, "open failed: {}", r.result.message);
+                            }
+                            self.opened(instance, ok);
+                        }
+                    }
+                    Some(Err(e)) => bad.bad(&self.counters, &format!("{}/result", open.action), &e.to_string()),
+                    None => return,
+                },
+                _ = sweep.tick() => {
+                    let now = self.clock.now();
+                    let late: Vec<String> = pending.iter().filter(|(_, (_, d))| *d < now).map(|(id, _)| id.clone()).collect();
+                    for id in late {
+                        if let Some((instance, _)) = pending.remove(&id) {
+                            warn!(instance, "open timed out after {} s: cancelled", open.timeout_s);
+                            let _ = cancel.publish(&actionlib_msgs::GoalID { id, ..Default::default() }).await;
+                            self.opened(instance, false);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Reports an open's outcome: a container view saying whether it is open. What is
+    /// inside comes from the camera and the detector, not from here.
+    fn opened(&self, instance: u32, opened: bool) {
+        self.link.push(Msg::ContainerView(ContainerView {
+            stamp: self.clock.now(),
+            container: instance,
+            opened,
+            objects: Vec::new(),
+        }));
+    }
+}
+
+fn open_goal(id: &str, req: &OpenRequest) -> ros_cmar::OpenContainerActionGoal {
+    let (c, size) = if req.bbox.is_empty() {
+        ([0.0; 3], [0.0; 3])
+    } else {
+        let c = req.bbox.centre();
+        let s = [
+            req.bbox.max[0] - req.bbox.min[0],
+            req.bbox.max[1] - req.bbox.min[1],
+            req.bbox.max[2] - req.bbox.min[2],
+        ];
+        (c, s)
+    };
+    ros_cmar::OpenContainerActionGoal {
+        goal_id: actionlib_msgs::GoalID {
+            id: id.to_string(),
+            ..Default::default()
+        },
+        goal: ros_cmar::OpenContainerGoal {
+            instance: req.instance,
+            category: req.category.clone(),
+            center: geometry_msgs::Point {
+                x: c[0],
+                y: c[1],
+                z: c[2],
+            },
+            size: geometry_msgs::Vector3 {
+                x: size[0],
+                y: size[1],
+                z: size[2],
+            },
+        },
+        ..Default::default()
+    }
+}
+
+async fn next_info(
+    sub: &mut Option<roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>>,
+) -> Option<Result<sensor_msgs::CameraInfo, String>> {
+    match sub {
+        Some(s) => s.next().await.map(|r| r.map_err(|e| e.to_string())),
+        None => std::future::pending().await,
+    }
+}
