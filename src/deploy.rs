@@ -66,6 +66,27 @@ pub struct UpArgs {
     pub episode: cmar_harness::episode::EpisodeArgs,
     #[command(flatten)]
     pub bridge: cmar_harness::pybullet::BridgeArgs,
+    #[command(flatten)]
+    pub hardware: cmar_harness::hardware::HardwareArgs,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct EstopArgs {
+    /// The robot whose bridge is stopped (the <robot> chunk of its keys).
+    #[arg(long, default_value = "fetch")]
+    pub robot: String,
+    /// Release the e-stop instead of engaging it.
+    #[arg(long)]
+    pub release: bool,
+    /// Who or why, shown in the bridge's safety status.
+    #[arg(long, default_value = "operator")]
+    pub reason: String,
+    #[command(flatten)]
+    pub net: NetArgs,
+}
+
+pub fn estop(args: &EstopArgs) -> Result<()> {
+    cmar_harness::hardware::estop(&args.net, &args.robot, args.release, &args.reason)
 }
 
 /// A flag set by SIGINT or SIGTERM.
@@ -128,6 +149,10 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
 }
 
 pub fn up(args: &UpArgs) -> Result<()> {
+    if args.bridge.bridge == cmar_harness::pybullet::BridgeKind::FetchRos1 {
+        let e = &args.episode;
+        return cmar_harness::hardware::run(&e.net, &args.hardware, &e.target, &e.planner);
+    }
     if args.bridge.bridge == cmar_harness::pybullet::BridgeKind::Pybullet {
         return cmar_harness::pybullet::run(&args.episode, &args.bridge);
     }
@@ -142,28 +167,14 @@ pub fn up(args: &UpArgs) -> Result<()> {
     let stop = shutdown_flag()?;
     let _router = open_router(net)?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
-    let graph = Arc::new(Graph::new(
-        nodes.iter().map(|n| n.spec()).collect(),
-        &keys.sim_all(),
-    )?);
+    let (graph, _) = graphs::graph_of(&keys, &nodes)?;
     let observer = Observer::open(edge_config(net)?, keys.clone(), "console")?;
     let (_sub, relayed) = observer.subscribe(&keys.diag("relay")?)?;
     let options = RunOptions {
         clock: args.clock.into(),
         ..RunOptions::default()
     };
-    // Start downstream nodes first so nothing the source publishes is missed.
-    let mut handles = Vec::new();
-    for node in nodes.into_iter().rev() {
-        handles.push(run_node(
-            node,
-            graph.clone(),
-            keys.clone(),
-            peer_config(net)?,
-            options.clone(),
-            stop.clone(),
-        )?);
-    }
+    let handles = graphs::start_all(nodes, &graph, &keys, net, &options, &stop)?;
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.timeout);
     let mut count = 0u64;

@@ -5,6 +5,7 @@
 mod deploy;
 mod scene_cmd;
 
+use cmar_bench::hardware as bench_hw;
 use cmar_bench::{commonsense as commonsense_cmd, eval as eval_cmd};
 use cmar_bench::{fuzz as bench_fuzz, map as bench_map, render as bench_render};
 use cmar_bench::{suites as bench, transport as bench_transport};
@@ -39,6 +40,9 @@ enum Command {
     /// Run every node of a graph, each in its own zenoh session, plus an in-process router.
     #[command(after_help = "Example: cmar up --graph robot --target mug --seed 1")]
     Up(deploy::UpArgs),
+    /// Engage (or release) the hardware bridge's e-stop: the base stops until released.
+    #[command(after_help = "Example: cmar estop --robot fetch --endpoint tcp/robot.local:7447")]
+    Estop(deploy::EstopArgs),
     /// Run one object-search episode through the whole robot graph.
     #[command(
         after_help = "Example: cmar episode --planner cmar --target fork --seed 2 --render episode.png"
@@ -101,6 +105,9 @@ enum BenchCommand {
     Commonsense(commonsense_cmd::CommonsenseArgs),
     /// Decoders and parsers under seeded mutations: panics, aborts, the slowest decode.
     Fuzz(bench_fuzz::FuzzArgs),
+    /// The Fetch ROS 1 bridge against a local roscore: camera latency, stop latency,
+    /// conversion time per frame.
+    Hw(bench_hw::HwBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -120,6 +127,7 @@ fn main() -> ExitCode {
         Command::Router { net } => deploy::router(&net),
         Command::Peer(args) => deploy::peer(&args),
         Command::Up(args) => deploy::up(&args),
+        Command::Estop(args) => deploy::estop(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scene(cmd) => scene_cmd::run(&cmd),
         Command::Episodes(cmd) => scene_cmd::run_episodes(&cmd),
@@ -133,6 +141,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
         Command::Bench(BenchCommand::Fuzz(args)) => bench_fuzz::run(&args),
+        Command::Bench(BenchCommand::Hw(args)) => bench_hw::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

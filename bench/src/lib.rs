@@ -1,12 +1,14 @@
 //! `cmar bench` and `cmar eval`: the paper's suites (`suites`, with their seeded episodes
 //! in `suite`, statistics in `stats`, reports in `report` and run-to-run comparisons in
 //! `compare`), the paper's evaluation tables (`eval`), and the benchmarks of the parts:
-//! transport, mapping, the head camera, commonsense and the decoders (`fuzz`).
+//! transport, mapping, the head camera, commonsense, the decoders (`fuzz`) and the
+//! hardware bridge against a real roscore (`hardware`).
 
 pub mod commonsense;
 pub mod compare;
 pub mod eval;
 pub mod fuzz;
+pub mod hardware;
 pub mod map;
 pub mod render;
 mod report;

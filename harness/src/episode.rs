@@ -313,16 +313,7 @@ pub fn supervise(
     started: Instant,
 ) -> Result<Outcome> {
     let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "supervisor")?;
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let alive = observer.alive_nodes(Duration::from_millis(500))?;
-        if names.iter().all(|n| alive.contains(n)) {
-            break;
-        }
-        if Instant::now() > deadline {
-            bail!("nodes did not come up: expected {names:?}, alive {alive:?}");
-        }
-    }
+    wait_alive(&observer, names, Duration::from_secs(30))?;
     let (_sub, statuses) = observer.subscribe(&keys.task_status())?;
     let (_lsub, lost) = liveliness_losses(&observer, keys)?;
     let reply = observer.query(
@@ -372,6 +363,20 @@ pub fn supervise(
             return Ok(outcome(&status, &gt, started.elapsed().as_secs_f64()));
         }
         std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until every node of `names` has declared its liveliness token.
+pub fn wait_alive(observer: &Observer, names: &[String], within: Duration) -> Result<()> {
+    let deadline = Instant::now() + within;
+    loop {
+        let alive = observer.alive_nodes(Duration::from_millis(500))?;
+        if names.iter().all(|n| alive.contains(n)) {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            bail!("nodes did not come up: expected {names:?}, alive {alive:?}");
+        }
     }
 }
 

@@ -9,7 +9,11 @@ use cmar_msgs::Keys;
 use cmar_node::diag::{Pace, Pulse, Relay, Sink};
 use cmar_node::{Node, Params};
 use cmar_perception::PerceptionNode;
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+
+use cmar_node::Graph;
+use cmar_runtime::{run_node, NodeHandle, RunOptions};
 
 use cmar_commonsense::Reasoner;
 use cmar_node::params::RoomSegmentation;
@@ -112,8 +116,22 @@ pub fn robot_nodes(
         Some(ep) => SimNode::with_episode(params.clone(), ep)?,
         None => SimNode::new(params.clone())?,
     };
+    robot_nodes_behind(keys, params, Box::new(sim), planner, reasoner, grounding)
+}
+
+/// The robot graph behind any bridge (the headless sim, the hardware bridge): the bridge
+/// first, then perception, mapping, the planner and actuation.
+pub fn robot_nodes_behind(
+    keys: &Keys,
+    params: &Params,
+    bridge: Box<dyn Node>,
+    planner: &str,
+    reasoner: Option<Arc<dyn Reasoner>>,
+    grounding: Option<Arc<dyn Reasoner>>,
+) -> Result<Vec<Box<dyn Node>>> {
+    let params = &params_for(planner, params);
     Ok(vec![
-        Box::new(sim),
+        bridge,
         Box::new(PerceptionNode::new(keys, params)),
         Box::new(MappingNode::new(keys, params)),
         Box::new(planner_node(keys, params, planner, reasoner, grounding)?),
@@ -137,6 +155,37 @@ fn planner_node(
         Some(r) => node.with_grounding(r),
         None => node,
     })
+}
+
+/// The schedule of `nodes` (in rank order) and their names.
+pub fn graph_of(keys: &Keys, nodes: &[Box<dyn Node>]) -> Result<(Arc<Graph>, Vec<String>)> {
+    let graph = Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?;
+    let names = graph.specs().iter().map(|s| s.name.clone()).collect();
+    Ok((Arc::new(graph), names))
+}
+
+/// Runs every node in its own zenoh session, downstream nodes first so that nothing a
+/// source publishes is missed.
+pub fn start_all(
+    nodes: Vec<Box<dyn Node>>,
+    graph: &Arc<Graph>,
+    keys: &Keys,
+    net: &crate::net::NetArgs,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+) -> Result<Vec<NodeHandle>> {
+    let mut handles = Vec::new();
+    for node in nodes.into_iter().rev() {
+        handles.push(run_node(
+            node,
+            graph.clone(),
+            keys.clone(),
+            crate::net::peer_config(net)?,
+            options.clone(),
+            stop.clone(),
+        )?);
+    }
+    Ok(handles)
 }
 
 pub fn build(

@@ -6,6 +6,7 @@
 
 pub mod episode;
 pub mod graphs;
+pub mod hardware;
 pub mod houses;
 pub mod instructions;
 pub mod llm_gateway;

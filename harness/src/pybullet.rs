@@ -28,6 +28,8 @@ pub enum BridgeKind {
     Headless,
     /// The pybullet Fetch bridge as a separate Python process.
     Pybullet,
+    /// The hardware bridge: the Fetch's ROS 1 topics at `--ros-master` (docs/hardware.md).
+    FetchRos1,
 }
 
 /// Bridge options of `cmar up` (flattened into its arguments next to the episode's).

@@ -192,7 +192,7 @@ pub fn scale_factor(rgb: (u32, u32), depth: (u32, u32)) -> Result<u32, ImageErro
         depth_w: depth.0,
         depth_h: depth.1,
     };
-    if depth.0 == 0 || depth.1 == 0 || rgb.0 % depth.0 != 0 {
+    if depth.0 == 0 || depth.1 == 0 || !rgb.0.is_multiple_of(depth.0) {
         return Err(mismatch);
     }
     let f = rgb.0 / depth.0;

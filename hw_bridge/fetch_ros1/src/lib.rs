@@ -12,6 +12,7 @@ pub mod image;
 pub mod node;
 pub mod pairing;
 pub mod ros;
+pub mod rosmaster;
 pub mod safety;
 pub mod shell;
 pub mod tf;
