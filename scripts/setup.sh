@@ -87,7 +87,7 @@ if [ ${#need_apt[@]} -gt 0 ]; then
     log "installing ${need_apt[*]} with apt-get"
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq >/dev/null
-    apt-get install -y -qq --no-install-recommends "${need_apt[@]}" >/dev/null
+    apt-get install -y -qq "${need_apt[@]}" >/dev/null
   else
     log "not root: ${need_apt[*]} not installed (the ROS 1 bridge tests will skip)"
   fi
