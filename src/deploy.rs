@@ -1,17 +1,15 @@
 //! `cmar router`, `cmar peer` and `cmar up`: deploying a graph over zenoh, one session per
 //! node, with clean shutdown on SIGINT/SIGTERM.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context, Result};
-use cmar_node::Graph;
+use anyhow::{anyhow, bail, Result};
 use cmar_runtime::{run_node, Clock, Observer, RunOptions};
 use zenoh::Wait;
 
 use cmar_harness::graphs::{self, DiagArgs, GraphKind};
-use cmar_harness::net::{edge_config, load_params, open_router, peer_config};
+use cmar_harness::net::{edge_config, load_params, open_router, peer_config, shutdown_flag};
 use cmar_harness::NetArgs;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,15 +87,6 @@ pub fn estop(args: &EstopArgs) -> Result<()> {
     cmar_harness::hardware::estop(&args.net, &args.robot, args.release, &args.reason)
 }
 
-/// A flag set by SIGINT or SIGTERM.
-fn shutdown_flag() -> Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    ctrlc::set_handler(move || f.store(true, Ordering::SeqCst))
-        .context("installing the SIGINT/SIGTERM handler")?;
-    Ok(flag)
-}
-
 pub fn router(net: &NetArgs) -> Result<()> {
     let stop = shutdown_flag()?;
     let session = open_router(net)?;
@@ -120,15 +109,11 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
     let params = load_params(&args.net.params)?;
     let stop = shutdown_flag()?;
     let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
-    let graph = Arc::new(Graph::new(
-        nodes.iter().map(|n| n.spec()).collect(),
-        &keys.sim_all(),
-    )?);
+    let (graph, names) = graphs::graph_of(&keys, &nodes)?;
     let node = nodes
         .into_iter()
         .find(|n| n.spec().name == args.node)
         .ok_or_else(|| {
-            let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
             anyhow!(
                 "no node `{}` in this graph (nodes: {})",
                 args.node,

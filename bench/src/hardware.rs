@@ -11,16 +11,20 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use cmar_fetch_ros1::ros::{geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs};
 use cmar_fetch_ros1::rosmaster::RosCore;
+use cmar_fetch_ros1::shell::Counters;
 use cmar_fetch_ros1::shell::ToRos;
 use cmar_fetch_ros1::{convert, FetchRos1Config, Shell};
 use cmar_msgs::{Msg, Pose3};
 use roslibrust::ros1::NodeHandle;
+
+use crate::stats::percentile;
 
 #[derive(clap::Args, Debug)]
 #[command(
@@ -40,14 +44,6 @@ pub struct HwBenchArgs {
 
 const W: u32 = 640;
 const H: u32 = 480;
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
 
 fn summary(mut v: Vec<f64>) -> String {
     v.sort_by(f64::total_cmp);
@@ -112,20 +108,33 @@ fn stamp_now() -> roslibrust::codegen::integral_types::Time {
     }
 }
 
+fn count_failure<E>(result: Result<(), E>, failed: &AtomicU64) {
+    if result.is_err() {
+        failed.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 /// The robot side: publishes camera, odometry and tf until `stop`, records when each
 /// camera pair was published and every Twist that arrives.
 struct FakeRobot {
+    /// The robot side's ROS node: its publishers live as long as it does.
+    _node: NodeHandle,
+    /// Publishes that failed: any makes the figures meaningless.
+    failed: Arc<AtomicU64>,
     published: Arc<Mutex<BTreeMap<u32, Instant>>>,
     twists: Arc<Mutex<Vec<(Instant, f64, f64)>>>,
-    stop: Arc<std::sync::atomic::AtomicBool>,
-    pairs: Arc<std::sync::atomic::AtomicU32>,
+    stop: Arc<AtomicBool>,
+    pairs: Arc<AtomicU32>,
 }
 
 fn start_robot(runtime: &tokio::runtime::Runtime, master: &str) -> Result<FakeRobot> {
     let nh = runtime
         .block_on(NodeHandle::new(master, "cmar_bench_robot"))
         .map_err(|e| anyhow!("the robot side joining {master}: {e}"))?;
+    let failed: Arc<AtomicU64> = Arc::default();
     let robot = FakeRobot {
+        _node: nh.clone(),
+        failed: failed.clone(),
         published: Arc::default(),
         twists: Arc::default(),
         stop: Arc::default(),
@@ -192,24 +201,25 @@ fn start_robot(runtime: &tokio::runtime::Runtime, master: &str) -> Result<FakeRo
                 }
             });
             let stop2 = stop.clone();
+            let failed_odom = failed.clone();
             tokio::spawn(async move {
                 // The latched static transform lives as long as its publisher: this task.
-                let _ = tf_static.publish(&statics).await;
+                count_failure(tf_static.publish(&statics).await, &failed_odom);
                 let mut tick = tokio::time::interval(Duration::from_millis(20));
-                while !stop2.load(std::sync::atomic::Ordering::SeqCst) {
+                while !stop2.load(Ordering::SeqCst) {
                     tick.tick().await;
                     let mut o = nav_msgs::Odometry::default();
                     o.header.stamp = stamp_now();
                     o.header.frame_id = "odom".into();
                     o.pose.pose.orientation.w = 1.0;
-                    let _ = odom.publish(&o).await;
+                    count_failure(odom.publish(&o).await, &failed_odom);
                 }
             });
             let info_msg = camera_info();
             tokio::spawn(async move {
                 let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / 15.0));
                 let mut n = 0u32;
-                while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                while !stop.load(Ordering::SeqCst) {
                     tick.tick().await;
                     let (mut a, mut b) = images(n);
                     let s = stamp_now();
@@ -217,22 +227,20 @@ fn start_robot(runtime: &tokio::runtime::Runtime, master: &str) -> Result<FakeRo
                     b.header.stamp = s.clone();
                     let mut i = info_msg.clone();
                     i.header.stamp = s;
-                    let _ = info.publish(&i).await;
+                    count_failure(info.publish(&i).await, &failed);
                     published
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())
                         .insert(n, Instant::now());
-                    let _ = rgb.publish(&a).await;
-                    let _ = depth.publish(&b).await;
+                    count_failure(rgb.publish(&a).await, &failed);
+                    count_failure(depth.publish(&b).await, &failed);
                     n += 1;
-                    pairs.store(n, std::sync::atomic::Ordering::SeqCst);
+                    pairs.store(n, Ordering::SeqCst);
                 }
             });
             Ok::<_, anyhow::Error>(())
         })
         .context("the robot side's topics")?;
-    // The node handle lives as long as the runtime's tasks hold its publishers.
-    std::mem::forget(nh);
     Ok(robot)
 }
 
@@ -251,34 +259,63 @@ pub fn run(args: &HwBenchArgs) -> Result<()> {
     config.ros.master = core.uri().to_string();
     let (mut shell, link) = Shell::start(config)?;
 
-    // Camera latency.
+    // Camera latency. The window opens at the first frame the bridge delivers, so the
+    // set-up of the ROS connections is not counted as drops; it closes after
+    // `--seconds`, and frames published before it closed are still waited for briefly.
+    let frame_index = |m: Msg| match m {
+        Msg::CameraFrame(f) => Some(u32::from_le_bytes([f.rgb[0], f.rgb[3], f.rgb[6], 0])),
+        _ => None,
+    };
+    let warmup = Instant::now();
+    let first = loop {
+        if let Some(k) = link.drain().into_iter().find_map(frame_index) {
+            break k;
+        }
+        if warmup.elapsed() > Duration::from_secs(20) {
+            bail!("no camera frame from the bridge within 20 s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let counts = |c: &Counters| {
+        (
+            c.unpaired.load(Ordering::Relaxed),
+            c.bad_messages.load(Ordering::Relaxed),
+        )
+    };
+    let before = counts(&shell.counters);
     let started = Instant::now();
     let mut latencies = Vec::new();
-    let mut received = 0u64;
-    let first = robot.pairs.load(std::sync::atomic::Ordering::SeqCst);
-    while started.elapsed().as_secs_f64() < args.seconds {
-        for m in link.drain() {
-            if let Msg::CameraFrame(f) = m {
-                let now = Instant::now();
-                let k = u32::from_le_bytes([f.rgb[0], f.rgb[3], f.rgb[6], 0]);
-                let at = robot
-                    .published
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .get(&k)
-                    .copied();
-                if let Some(at) = at {
-                    if k >= first {
-                        latencies.push(now.duration_since(at).as_secs_f64());
-                        received += 1;
-                    }
-                }
+    let mut last = None;
+    let mut grace = None;
+    loop {
+        if last.is_none() && started.elapsed().as_secs_f64() >= args.seconds {
+            last = Some(robot.pairs.load(Ordering::SeqCst));
+            grace = Some(Instant::now() + Duration::from_millis(200));
+        }
+        if grace.is_some_and(|g| Instant::now() > g) {
+            break;
+        }
+        for k in link.drain().into_iter().filter_map(frame_index) {
+            let now = Instant::now();
+            let in_window = k > first && last.is_none_or(|l| k < l);
+            let at = robot
+                .published
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .get(&k)
+                .copied();
+            if let (true, Some(at)) = (in_window, at) {
+                latencies.push(now.duration_since(at).as_secs_f64());
             }
         }
         std::thread::sleep(Duration::from_micros(500));
     }
-    let last = robot.pairs.load(std::sync::atomic::Ordering::SeqCst);
-    let published = (last - first) as u64;
+    let after = counts(&shell.counters);
+    // Pairs first + 1 ..= last - 1 were published inside the window.
+    let published = last.unwrap_or(first + 1).saturating_sub(first + 1) as u64;
+    let received = latencies.len() as u64;
+    let (unpaired, bad) = (after.0 - before.0, after.1 - before.1);
+    let (warm_unpaired, warm_bad) = before;
 
     // Stop latency: commands for half a second, then none.
     let mut stops = Vec::new();
@@ -311,16 +348,14 @@ pub fn run(args: &HwBenchArgs) -> Result<()> {
         stops.push(zero.duration_since(last_sent).as_secs_f64());
         std::thread::sleep(Duration::from_millis(200));
     }
-    robot.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    robot.stop.store(true, Ordering::SeqCst);
     shell.stop();
-    let bad = shell
-        .counters
-        .bad_messages
-        .load(std::sync::atomic::Ordering::Relaxed);
-    let unpaired = shell
-        .counters
-        .unpaired
-        .load(std::sync::atomic::Ordering::Relaxed);
+    let failed = robot.failed.load(Ordering::Relaxed);
+    if failed > 0 {
+        bail!(
+            "the robot side failed {failed} publishes: the figures would not say what they claim"
+        );
+    }
 
     // Conversion time per frame, one thread.
     let (rgb, depth) = images(7);
@@ -347,8 +382,8 @@ pub fn run(args: &HwBenchArgs) -> Result<()> {
 
     let report = format!(
         "cmar bench hw: the Fetch ROS 1 bridge against a local roscore ({})\n\
-         camera 640 x 480 RGB-D at 15 Hz for {:.0} s: {published} pairs published, {received} frames received in the window\n\
-         dropped by the bridge over the whole run: {unpaired} images unpaired, {bad} messages refused (e.g. before the first camera_info)\n\
+         camera 640 x 480 RGB-D at 15 Hz for {:.0} s: {published} pairs published, {received} frames received\n\
+         dropped by the bridge in that window: {unpaired} images unpaired, {bad} messages refused; before its first frame (connection set-up): {warm_unpaired} unpaired, {warm_bad} refused\n\
          camera latency (publish -> CameraFrame in the bridge): {}\n\
          stop latency (last command -> zero Twist at /cmd_vel): {}\n\
          conversion per frame, one thread: {:.2} ms at 640 x 480, {:.2} ms for the 160 x 120 stream\n",

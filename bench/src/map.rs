@@ -324,10 +324,7 @@ impl Sample {
 fn percentile(v: &[f64], q: f64) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    s[((s.len() - 1) as f64 * q).round() as usize]
+    crate::stats::percentile(&s, q)
 }
 
 pub fn run(args: &MapBenchArgs) -> Result<()> {

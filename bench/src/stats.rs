@@ -1,5 +1,6 @@
 //! Bootstrap intervals: a seeded percentile bootstrap of the mean, and a paired bootstrap
-//! of the difference of two methods on the same episodes.
+//! of the difference of two methods on the same episodes; the nearest-rank percentile the
+//! benchmarks report.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -14,11 +15,17 @@ pub fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
 }
 
+/// The nearest-rank `q` quantile of sorted values (NaN when there are none).
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
 fn percentile_interval(mut means: Vec<f64>) -> (f64, f64) {
     means.sort_by(|a, b| a.total_cmp(b));
-    let lo = means[(0.025 * (means.len() - 1) as f64).round() as usize];
-    let hi = means[(0.975 * (means.len() - 1) as f64).round() as usize];
-    (lo, hi)
+    (percentile(&means, 0.025), percentile(&means, 0.975))
 }
 
 /// 95 % interval of the mean of `x`.

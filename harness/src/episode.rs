@@ -11,8 +11,8 @@ use anyhow::{anyhow, bail, Context, Result};
 use cmar_commonsense::Reasoner;
 use cmar_msgs::{GroundTruth, Keys, Msg, Pose2, SimControl, SimReply, TaskState, TaskStatus};
 use cmar_node::lockstep::StepOutcome;
-use cmar_node::{Graph, Lockstep, Params};
-use cmar_runtime::{run_node, Observer, RunOptions};
+use cmar_node::{Lockstep, Params};
+use cmar_runtime::{Observer, RunOptions};
 use cmar_sim::{Episode, Scene};
 use serde::Serialize;
 use zenoh::Wait;
@@ -279,23 +279,9 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
         &args.planner,
         graphs::reasoner_for(&args.planner, params, Some(&args.net))?,
     )?;
-    let graph = Arc::new(Graph::new(
-        nodes.iter().map(|n| n.spec()).collect(),
-        &keys.sim_all(),
-    )?);
-    let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
+    let (graph, names) = graphs::graph_of(&keys, &nodes)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let mut handles = Vec::new();
-    for node in nodes {
-        handles.push(run_node(
-            node,
-            graph.clone(),
-            keys.clone(),
-            crate::net::peer_config(&net)?,
-            RunOptions::default(),
-            stop.clone(),
-        )?);
-    }
+    let handles = graphs::start_all(nodes, &graph, &keys, &net, &RunOptions::default(), &stop)?;
     let result = supervise(&net, &keys, &names, episode, params, started);
     stop.store(true, Ordering::SeqCst);
     for h in handles {

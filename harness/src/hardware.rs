@@ -7,10 +7,9 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use cmar_fetch_ros1::{FetchRos1Config, FetchRos1Node, Shell};
 use cmar_msgs::{Keys, Msg, Safety, TargetSpec, TaskKind, TaskRequest, TaskState};
 use cmar_runtime::{Clock, Observer, RunOptions};
@@ -61,12 +60,7 @@ pub fn run(net: &NetArgs, hw: &HardwareArgs, target: &str, planner: &str) -> Res
         reasoner,
     )?;
     let (graph, names) = graphs::graph_of(&keys, &nodes)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let s = stop.clone();
-        ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
-            .context("installing the SIGINT/SIGTERM handler")?;
-    }
+    let stop = crate::net::shutdown_flag()?;
     let options = RunOptions {
         clock: Clock::WallClock,
         ..RunOptions::default()

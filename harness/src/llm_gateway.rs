@@ -2,11 +2,11 @@
 //! OpenAI-compatible backend behind it and the liveliness token `cmar/llm/<name>/alive`,
 //! until SIGINT/SIGTERM. Also the robot side's client of that service.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use cmar_commonsense::{gateway_handler, OpenAiReasoner, Reasoner};
 use cmar_msgs::keys::{llm_alive, llm_chat};
 use cmar_node::Params;
@@ -28,10 +28,7 @@ pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
         &llm_alive(&name)?,
         gateway_handler(llm.clone()),
     )?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the SIGINT/SIGTERM handler")?;
+    let stop = crate::net::shutdown_flag()?;
     eprintln!(
         "cmar llm-gateway up: {key} -> {} at {} (replay: {})",
         cfg.llm_model, cfg.llm_base_url, cfg.replay

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use cmar_msgs::Keys;
 use cmar_node::{Graph, Params};
-use cmar_runtime::{run_node, RunOptions};
+use cmar_runtime::RunOptions;
 use cmar_sim::{Episode, NODE_NAME};
 
 use crate::episode::{EpisodeArgs, Outcome};
@@ -197,25 +197,15 @@ pub fn run_pybullet(
         &args.planner,
         graphs::reasoner_for(&args.planner, params, Some(&args.net))?,
     )?;
-    let graph = Arc::new(Graph::new(
-        nodes.iter().map(|n| n.spec()).collect(),
-        &keys.sim_all(),
-    )?);
-    let names: Vec<String> = graph.specs().iter().map(|s| s.name.clone()).collect();
+    let (graph, names) = graphs::graph_of(&keys, &nodes)?;
     let mut bridge = spawn_bridge(bridge_args, &net, &endpoint, &neighbours(&graph)?)?;
     on_spawn(bridge.0.id());
     let stop = Arc::new(AtomicBool::new(false));
-    let mut handles = Vec::new();
-    for node in nodes.into_iter().filter(|n| n.spec().name != NODE_NAME) {
-        handles.push(run_node(
-            node,
-            graph.clone(),
-            keys.clone(),
-            crate::net::peer_config(&net)?,
-            RunOptions::default(),
-            stop.clone(),
-        )?);
-    }
+    let nodes = nodes
+        .into_iter()
+        .filter(|n| n.spec().name != NODE_NAME)
+        .collect();
+    let handles = graphs::start_all(nodes, &graph, &keys, &net, &RunOptions::default(), &stop)?;
     let result = crate::episode::supervise(&net, &keys, &names, episode, params, started);
     stop.store(true, Ordering::SeqCst);
     for h in handles {

@@ -2,8 +2,6 @@
 //! with the camera_info intrinsics and the optical frame's pose from tf, odometry in the
 //! map frame, and the Twist that carries a velocity command. Pure functions.
 
-use std::sync::Arc;
-
 use bytes::Bytes;
 use cmar_msgs::{CameraFrame, Intrinsics, Odometry, Pixels, Pose2, Pose3};
 use nalgebra::Isometry3;
@@ -177,11 +175,6 @@ pub fn twist(v: [f64; 2]) -> geometry_msgs::Twist {
             z: v[1],
         },
     }
-}
-
-/// A frame in the form the bus carries it.
-pub fn shared(frame: CameraFrame) -> Arc<CameraFrame> {
-    Arc::new(frame)
 }
 
 #[cfg(test)]

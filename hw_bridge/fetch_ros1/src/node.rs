@@ -37,13 +37,6 @@ impl FetchRos1Node {
             last_tick: Instant::now(),
         })
     }
-
-    fn unexpected(key: &str, msg: &Msg) -> NodeError {
-        NodeError::Unexpected {
-            key: key.to_string(),
-            schema: msg.schema().to_string(),
-        }
-    }
 }
 
 impl Node for FetchRos1Node {
@@ -66,17 +59,17 @@ impl Node for FetchRos1Node {
         let k = &self.keys;
         let to_ros = if key == k.cmd_vel() {
             let Msg::CmdVel(c) = msg else {
-                return Err(Self::unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             ToRos::Command([c.linear, c.angular])
         } else if key == k.estop() {
             let Msg::Safety(s) = msg else {
-                return Err(Self::unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             ToRos::EStop(s.stopped.then(|| s.reason.clone()))
         } else if key == k.objects() {
             let Msg::ObjectObservations(o) = msg else {
-                return Err(Self::unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             for obj in &o.objects {
                 self.objects
@@ -85,7 +78,7 @@ impl Node for FetchRos1Node {
             return Ok(());
         } else if key == k.articulate() {
             let Msg::Articulate(a) = msg else {
-                return Err(Self::unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             if a.action != ArticulateAction::Open {
                 return Err(NodeError::Failed(format!(
@@ -104,7 +97,7 @@ impl Node for FetchRos1Node {
                 bbox,
             })
         } else {
-            return Err(Self::unexpected(key, msg));
+            return Err(NodeError::unexpected(key, msg));
         };
         self.link.send(to_ros);
         Ok(())

@@ -11,74 +11,25 @@
 
 use std::fmt;
 
+use cmar_actuation::controller::{limit, Limits};
+use cmar_msgs::CmdVel;
+
 use crate::config::{BaseSection, SafetySection};
 
-/// Velocity and acceleration limits of the base, as enforced on every command.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    pub max_linear: f64,
-    pub max_angular: f64,
-    pub accel_linear: f64,
-    pub accel_angular: f64,
-}
-
-impl From<&BaseSection> for Limits {
-    fn from(b: &BaseSection) -> Self {
-        Self {
-            max_linear: b.max_linear,
-            max_angular: b.max_angular,
-            accel_linear: b.accel_linear,
-            accel_angular: b.accel_angular,
-        }
+/// The limits of the topic map's `[base]`, in the form actuation's limiter takes: the
+/// bridge clamps with the same function actuation plans with, so the two cannot disagree
+/// on what "within the limits" means.
+fn limits(b: &BaseSection) -> Limits {
+    Limits {
+        max_linear: b.max_linear,
+        max_angular: b.max_angular,
+        accel_linear: b.accel_linear,
+        accel_angular: b.accel_angular,
     }
 }
 
-/// Clamps commands to the limits, ramping from the last command sent.
-#[derive(Debug, Clone)]
-pub struct Limiter {
-    limits: Limits,
-    last: [f64; 2],
-}
-
-impl Limiter {
-    pub fn new(limits: Limits) -> Self {
-        Self {
-            limits,
-            last: [0.0; 2],
-        }
-    }
-
-    /// The command to send `dt` seconds after the last one when `want` is asked: within
-    /// the speed limits and no further from the last than the accelerations allow.
-    /// A non-finite request is a stop.
-    pub fn apply(&mut self, want: [f64; 2], dt: f64) -> [f64; 2] {
-        let l = &self.limits;
-        let dt = if dt.is_finite() {
-            dt.clamp(0.0, 0.5)
-        } else {
-            0.0
-        };
-        let caps = [
-            (l.max_linear, l.accel_linear),
-            (l.max_angular, l.accel_angular),
-        ];
-        let mut out = [0.0; 2];
-        for i in 0..2 {
-            let w = if want[i].is_finite() { want[i] } else { 0.0 };
-            let (vmax, amax) = caps[i];
-            let target = w.clamp(-vmax, vmax);
-            let step = amax * dt;
-            out[i] = target.clamp(self.last[i] - step, self.last[i] + step);
-        }
-        self.last = out;
-        out
-    }
-
-    /// The base is stopped (a zero was sent): ramps start from rest again.
-    pub fn reset(&mut self) {
-        self.last = [0.0; 2];
-    }
-}
+/// The longest ramp step the watchdog allows in one send (seconds).
+const MAX_STEP_S: f64 = 0.5;
 
 /// Why the bridge holds the base stopped.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,7 +77,9 @@ pub struct Inputs {
 pub struct Watchdog {
     safety: SafetySection,
     period: f64,
-    limiter: Limiter,
+    limits: Limits,
+    /// The last command sent, the start of the next ramp.
+    last: CmdVel,
     holding: Option<Hold>,
     zero_sent: bool,
     last_sent: Option<f64>,
@@ -138,7 +91,8 @@ impl Watchdog {
         Self {
             safety: safety.clone(),
             period: 1.0 / base.rate_hz,
-            limiter: Limiter::new(Limits::from(base)),
+            limits: limits(base),
+            last: CmdVel::default(),
             holding: None,
             zero_sent: false,
             last_sent: None,
@@ -181,7 +135,7 @@ impl Watchdog {
     pub fn step(&mut self, now: f64, inputs: &Inputs) -> Option<[f64; 2]> {
         self.holding = self.hold(now, inputs);
         if self.holding.is_some() {
-            self.limiter.reset();
+            self.last = CmdVel::default();
             self.last_command = None;
             if self.zero_sent {
                 return None;
@@ -204,7 +158,13 @@ impl Watchdog {
         self.zero_sent = false;
         self.last_sent = Some(now);
         self.last_command = Some(arrived);
-        Some(self.limiter.apply(want, dt))
+        // A non-finite request is a stop, ramped like any other.
+        let want = CmdVel {
+            linear: want[0],
+            angular: want[1],
+        };
+        self.last = limit(want, self.last, &self.limits, dt.clamp(0.0, MAX_STEP_S));
+        Some([self.last.linear, self.last.angular])
     }
 }
 
@@ -227,17 +187,28 @@ mod tests {
 
     #[test]
     fn limits_clamp_speed_and_acceleration() {
-        let mut l = Limiter::new(Limits::from(&BaseSection::default()));
-        // From rest, 0.1 s at 0.75 m/s^2 and 0.8 rad/s^2.
-        let out = l.apply([5.0, -5.0], 0.1);
-        assert!((out[0] - 0.075).abs() < 1e-12 && (out[1] + 0.08).abs() < 1e-12);
-        for _ in 0..100 {
-            l.apply([5.0, -5.0], 0.1);
+        let mut w = dog();
+        // The first send ramps from rest over one period (50 ms at 20 Hz): 0.75 m/s^2
+        // and 0.8 rad/s^2.
+        let out = w.step(0.0, &live(0.0, (0.0, [5.0, -5.0]))).unwrap();
+        assert!(
+            (out[0] - 0.0375).abs() < 1e-12 && (out[1] + 0.04).abs() < 1e-12,
+            "{out:?}"
+        );
+        let mut t = 0.0;
+        for _ in 0..200 {
+            t += 0.05;
+            w.step(t, &live(t, (t, [5.0, -5.0])));
         }
-        assert_eq!(l.apply([5.0, -5.0], 0.1), [1.0, -1.5]);
+        t += 0.05;
+        assert_eq!(w.step(t, &live(t, (t, [5.0, -5.0]))), Some([1.0, -1.5]));
         // NaN is a stop, still within the deceleration limit.
-        let out = l.apply([f64::NAN, f64::INFINITY], 0.1);
-        assert!((out[0] - 0.925).abs() < 1e-12 && (out[1] + 1.42).abs() < 1e-12);
+        t += 0.1;
+        let out = w.step(t, &live(t, (t, [f64::NAN, f64::INFINITY]))).unwrap();
+        assert!(
+            (out[0] - 0.925).abs() < 1e-9 && (out[1] + 1.42).abs() < 1e-9,
+            "{out:?}"
+        );
     }
 
     #[test]

@@ -12,7 +12,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context, Result};
 use cmar_msgs::{Aabb3, ContainerView, Intrinsics, Msg, Safety};
-use roslibrust::ros1::{NodeHandle, Publisher};
+use roslibrust::ros1::{NodeHandle, Publisher, Subscriber};
+use roslibrust::RosMessageType;
 use tokio::sync::mpsc;
 use tracing::{info, warn};
 
@@ -245,18 +246,20 @@ struct Tasks {
 
 /// Logs a topic's first bad message and counts every one.
 struct BadLog {
+    counters: Arc<Counters>,
     seen: BTreeMap<String, u64>,
 }
 
 impl BadLog {
-    fn new() -> Self {
+    fn new(counters: &Arc<Counters>) -> Self {
         Self {
+            counters: counters.clone(),
             seen: BTreeMap::new(),
         }
     }
 
-    fn bad(&mut self, counters: &Counters, topic: &str, problem: &str) {
-        counters.bad_messages.fetch_add(1, Ordering::Relaxed);
+    fn bad(&mut self, topic: &str, problem: &str) {
+        self.counters.bad_messages.fetch_add(1, Ordering::Relaxed);
         let n = self.seen.entry(topic.to_string()).or_insert(0);
         if *n == 0 {
             warn!(
@@ -266,64 +269,75 @@ impl BadLog {
         }
         *n += 1;
     }
+
+    /// One `next()` of a subscriber on `topic`: `None` when the stream has ended,
+    /// `Some(None)` for a message that did not decode (counted and logged).
+    fn take<T, E: std::fmt::Display>(
+        &mut self,
+        next: Option<Result<T, E>>,
+        topic: &str,
+    ) -> Option<Option<T>> {
+        match next? {
+            Ok(t) => Some(Some(t)),
+            Err(e) => {
+                self.bad(topic, &e.to_string());
+                Some(None)
+            }
+        }
+    }
+
+    /// The intrinsics of a camera_info on `topic`, or `None` (counted and logged).
+    fn intrinsics(
+        &mut self,
+        info: Option<sensor_msgs::CameraInfo>,
+        topic: &str,
+    ) -> Option<Intrinsics> {
+        convert::intrinsics(&info?)
+            .map_err(|e| self.bad(topic, &e))
+            .ok()
+    }
+}
+
+async fn subscribe<T: RosMessageType>(
+    nh: &NodeHandle,
+    topic: &str,
+    queue: usize,
+) -> Result<Subscriber<T>> {
+    nh.subscribe::<T>(topic, queue)
+        .await
+        .map_err(|e| anyhow!("subscribing {topic}: {e}"))
+}
+
+async fn advertise<T: RosMessageType>(
+    nh: &NodeHandle,
+    topic: &str,
+    queue: usize,
+) -> Result<Publisher<T>> {
+    nh.advertise::<T>(topic, queue, false)
+        .await
+        .map_err(|e| anyhow!("advertising {topic}: {e}"))
 }
 
 impl Tasks {
     async fn advertise_and_subscribe(self, rx: mpsc::UnboundedReceiver<ToRos>) -> Result<()> {
         let c = &self.config;
         let nh = &self.nh;
-        let twist: Publisher<geometry_msgs::Twist> = nh
-            .advertise(&c.base.cmd_vel, 1, false)
-            .await
-            .map_err(|e| anyhow!("advertising {}: {e}", c.base.cmd_vel))?;
-        let open_goal: Publisher<ros_cmar::OpenContainerActionGoal> = nh
-            .advertise(&format!("{}/goal", c.open.action), 4, false)
-            .await
-            .map_err(|e| anyhow!("advertising {}/goal: {e}", c.open.action))?;
-        let open_cancel: Publisher<actionlib_msgs::GoalID> = nh
-            .advertise(&format!("{}/cancel", c.open.action), 4, false)
-            .await
-            .map_err(|e| anyhow!("advertising {}/cancel: {e}", c.open.action))?;
-        let open_result = nh
-            .subscribe::<ros_cmar::OpenContainerActionResult>(
-                &format!("{}/result", c.open.action),
-                4,
-            )
-            .await
-            .map_err(|e| anyhow!("subscribing {}/result: {e}", c.open.action))?;
-        let rgb = nh
-            .subscribe::<sensor_msgs::Image>(&c.camera.rgb, 2)
-            .await
-            .map_err(|e| anyhow!("subscribing {}: {e}", c.camera.rgb))?;
+        let action = |topic: &str| format!("{}/{topic}", c.open.action);
+        let twist = advertise::<geometry_msgs::Twist>(nh, &c.base.cmd_vel, 1).await?;
+        let open_goal = advertise(nh, &action("goal"), 4).await?;
+        let open_cancel = advertise(nh, &action("cancel"), 4).await?;
+        let open_result = subscribe(nh, &action("result"), 4).await?;
+        let rgb = subscribe(nh, &c.camera.rgb, 2).await?;
         let (depth_topic, depth_info_topic) = c.depth_topics();
-        let depth = nh
-            .subscribe::<sensor_msgs::Image>(depth_topic, 2)
-            .await
-            .map_err(|e| anyhow!("subscribing {depth_topic}: {e}"))?;
-        let rgb_info = nh
-            .subscribe::<sensor_msgs::CameraInfo>(&c.camera.rgb_info, 2)
-            .await
-            .map_err(|e| anyhow!("subscribing {}: {e}", c.camera.rgb_info))?;
+        let depth = subscribe(nh, depth_topic, 2).await?;
+        let rgb_info = subscribe(nh, &c.camera.rgb_info, 2).await?;
         let depth_info = match depth_info_topic {
-            Some(t) => Some(
-                nh.subscribe::<sensor_msgs::CameraInfo>(t, 2)
-                    .await
-                    .map_err(|e| anyhow!("subscribing {t}: {e}"))?,
-            ),
+            Some(t) => Some(subscribe(nh, t, 2).await?),
             None => None,
         };
-        let odom = nh
-            .subscribe::<nav_msgs::Odometry>(&c.pose.odom, 10)
-            .await
-            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.odom))?;
-        let tf = nh
-            .subscribe::<tf2_msgs::TFMessage>(&c.pose.tf, 50)
-            .await
-            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.tf))?;
-        let tf_static = nh
-            .subscribe::<tf2_msgs::TFMessage>(&c.pose.tf_static, 10)
-            .await
-            .map_err(|e| anyhow!("subscribing {}: {e}", c.pose.tf_static))?;
+        let odom = subscribe(nh, &c.pose.odom, 10).await?;
+        let tf = subscribe(nh, &c.pose.tf, 50).await?;
+        let tf_static = subscribe(nh, &c.pose.tf_static, 10).await?;
         info!(master = %c.ros.master, "ROS shell up as /{}", c.ros.node_name);
 
         tokio::spawn(self.clone().watchdog(twist));
@@ -382,19 +396,11 @@ impl Tasks {
         }
     }
 
-    async fn transforms(
-        self,
-        mut sub: roslibrust::ros1::Subscriber<tf2_msgs::TFMessage>,
-        topic: String,
-    ) {
-        let mut bad = BadLog::new();
-        while let Some(m) = sub.next().await {
-            let msg = match m {
-                Ok(m) => m,
-                Err(e) => {
-                    bad.bad(&self.counters, &topic, &e.to_string());
-                    continue;
-                }
+    async fn transforms(self, mut sub: Subscriber<tf2_msgs::TFMessage>, topic: String) {
+        let mut bad = BadLog::new(&self.counters);
+        while let Some(got) = bad.take(sub.next().await, &topic) {
+            let Some(msg) = got else {
+                continue;
             };
             let mut tree = lock(&self.tf);
             for t in &msg.transforms {
@@ -406,7 +412,7 @@ impl Tasks {
                     [q.x, q.y, q.z, q.w],
                     self.clock.stamp(&t.header),
                 ) {
-                    bad.bad(&self.counters, &topic, &e.to_string());
+                    bad.bad(&topic, &e.to_string());
                 }
             }
         }
@@ -423,16 +429,12 @@ impl Tasks {
         }
     }
 
-    async fn odometry(self, mut sub: roslibrust::ros1::Subscriber<nav_msgs::Odometry>) {
+    async fn odometry(self, mut sub: Subscriber<nav_msgs::Odometry>) {
         let topic = self.config.pose.odom.clone();
-        let mut bad = BadLog::new();
-        while let Some(m) = sub.next().await {
-            let msg = match m {
-                Ok(m) => m,
-                Err(e) => {
-                    bad.bad(&self.counters, &topic, &e.to_string());
-                    continue;
-                }
+        let mut bad = BadLog::new(&self.counters);
+        while let Some(got) = bad.take(sub.next().await, &topic) {
+            let Some(msg) = got else {
+                continue;
             };
             let stamp = self.clock.stamp(&msg.header);
             let p = &self.config.pose;
@@ -459,20 +461,25 @@ impl Tasks {
                     self.counters.odometry.fetch_add(1, Ordering::Relaxed);
                     self.link.push(Msg::Odometry(o));
                 }
-                Err(e) => bad.bad(&self.counters, &topic, &e),
+                Err(e) => bad.bad(&topic, &e),
             }
         }
     }
 
     async fn camera(
         self,
-        mut rgb: roslibrust::ros1::Subscriber<sensor_msgs::Image>,
-        mut depth: roslibrust::ros1::Subscriber<sensor_msgs::Image>,
-        mut rgb_info: roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>,
-        mut depth_info: Option<roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>>,
+        mut rgb: Subscriber<sensor_msgs::Image>,
+        mut depth: Subscriber<sensor_msgs::Image>,
+        mut rgb_info: Subscriber<sensor_msgs::CameraInfo>,
+        mut depth_info: Option<Subscriber<sensor_msgs::CameraInfo>>,
     ) {
         let c = self.config.camera.clone();
-        let mut bad = BadLog::new();
+        let (depth_topic, depth_info_topic) = self.config.depth_topics();
+        let (depth_topic, depth_info_topic) = (
+            depth_topic.to_string(),
+            depth_info_topic.unwrap_or_default().to_string(),
+        );
+        let mut bad = BadLog::new(&self.counters);
         let mut pairer: Pairer<sensor_msgs::Image, sensor_msgs::Image> = Pairer::new(c.pair_slop_s);
         let mut k_rgb: Option<Intrinsics> = None;
         let mut k_depth: Option<Intrinsics> = None;
@@ -480,35 +487,27 @@ impl Tasks {
         let wants_depth_info = depth_info.is_some();
         loop {
             let pair = tokio::select! {
-                m = rgb.next() => match m {
-                    Some(Ok(img)) => { let s = self.clock.stamp(&img.header); pairer.push_left(s, img) }
-                    Some(Err(e)) => { bad.bad(&self.counters, &c.rgb, &e.to_string()); None }
-                    None => return,
+                m = rgb.next() => {
+                    let img = bad.take(m, &c.rgb);
+                    let Some(img) = img else { return };
+                    img.and_then(|img| pairer.push_left(self.clock.stamp(&img.header), img))
                 },
-                m = depth.next() => match m {
-                    Some(Ok(img)) => { let s = self.clock.stamp(&img.header); pairer.push_right(s, img) }
-                    Some(Err(e)) => { bad.bad(&self.counters, "depth", &e.to_string()); None }
-                    None => return,
+                m = depth.next() => {
+                    let img = bad.take(m, &depth_topic);
+                    let Some(img) = img else { return };
+                    img.and_then(|img| pairer.push_right(self.clock.stamp(&img.header), img))
                 },
                 m = rgb_info.next() => {
-                    match m {
-                        Some(Ok(info)) => match convert::intrinsics(&info) {
-                            Ok(k) => k_rgb = Some(k),
-                            Err(e) => bad.bad(&self.counters, &c.rgb_info, &e),
-                        },
-                        Some(Err(e)) => bad.bad(&self.counters, &c.rgb_info, &e.to_string()),
-                        None => return,
+                    let Some(info) = bad.take(m, &c.rgb_info) else { return };
+                    if let Some(k) = bad.intrinsics(info, &c.rgb_info) {
+                        k_rgb = Some(k);
                     }
                     None
                 },
                 m = next_info(&mut depth_info) => {
-                    match m {
-                        Some(Ok(info)) => match convert::intrinsics(&info) {
-                            Ok(k) => k_depth = Some(k),
-                            Err(e) => bad.bad(&self.counters, &c.depth_downsampled_info, &e),
-                        },
-                        Some(Err(e)) => bad.bad(&self.counters, &c.depth_downsampled_info, &e.to_string()),
-                        None => return,
+                    let Some(info) = bad.take(m, &depth_info_topic) else { return };
+                    if let Some(k) = bad.intrinsics(info, &depth_info_topic) {
+                        k_depth = Some(k);
                     }
                     None
                 },
@@ -520,19 +519,11 @@ impl Tasks {
                 continue;
             };
             let Some(k) = k_rgb else {
-                bad.bad(
-                    &self.counters,
-                    &c.rgb_info,
-                    "no camera_info yet: frame dropped",
-                );
+                bad.bad(&c.rgb_info, "no camera_info yet: frame dropped");
                 continue;
             };
             if wants_depth_info && k_depth.is_none() {
-                bad.bad(
-                    &self.counters,
-                    &c.depth_downsampled_info,
-                    "no camera_info yet: frame dropped",
-                );
+                bad.bad(&depth_info_topic, "no camera_info yet: frame dropped");
                 continue;
             }
             let pose = {
@@ -543,11 +534,7 @@ impl Tasks {
             let pose = match pose {
                 Ok((p, _)) => convert::pose3(&p),
                 Err(e) => {
-                    bad.bad(
-                        &self.counters,
-                        &c.optical_frame,
-                        &format!("camera pose: {e}"),
-                    );
+                    bad.bad(&c.optical_frame, &format!("camera pose: {e}"));
                     continue;
                 }
             };
@@ -556,9 +543,9 @@ impl Tasks {
                     seq += 1;
                     lock(&self.inputs).camera = Some(self.clock.now());
                     self.counters.frames.fetch_add(1, Ordering::Relaxed);
-                    self.link.push(Msg::CameraFrame(convert::shared(frame)));
+                    self.link.push(Msg::CameraFrame(Arc::new(frame)));
                 }
-                Err(e) => bad.bad(&self.counters, &c.rgb, &e.to_string()),
+                Err(e) => bad.bad(&c.rgb, &e.to_string()),
             }
         }
     }
@@ -569,10 +556,11 @@ impl Tasks {
         mut rx: mpsc::UnboundedReceiver<ToRos>,
         goal: Publisher<ros_cmar::OpenContainerActionGoal>,
         cancel: Publisher<actionlib_msgs::GoalID>,
-        mut result: roslibrust::ros1::Subscriber<ros_cmar::OpenContainerActionResult>,
+        mut result: Subscriber<ros_cmar::OpenContainerActionResult>,
     ) {
         let open = self.config.open.clone();
-        let mut bad = BadLog::new();
+        let result_topic = format!("{}/result", open.action);
+        let mut bad = BadLog::new(&self.counters);
         // goal id -> (instance, deadline)
         let mut pending: BTreeMap<String, (u32, f64)> = BTreeMap::new();
         let mut goals = 0u64;
@@ -605,8 +593,8 @@ impl Tasks {
                         return;
                     }
                 },
-                m = result.next() => match m {
-                    Some(Ok(r)) => {
+                m = result.next() => match bad.take(m, &result_topic) {
+                    Some(Some(r)) => {
                         if let Some((instance, _)) = pending.remove(&r.status.goal_id.id) {
                             // 3 = SUCCEEDED; anything else, or a skill that says it did
                             // not open it, is a failure: never assumed open.
@@ -617,7 +605,7 @@ impl Tasks {
                             self.opened(instance, ok);
                         }
                     }
-                    Some(Err(e)) => bad.bad(&self.counters, &format!("{}/result", open.action), &e.to_string()),
+                    Some(None) => {}
                     None => return,
                 },
                 _ = sweep.tick() => {
@@ -626,7 +614,10 @@ impl Tasks {
                     for id in late {
                         if let Some((instance, _)) = pending.remove(&id) {
                             warn!(instance, "open timed out after {} s: cancelled", open.timeout_s);
-                            let _ = cancel.publish(&actionlib_msgs::GoalID { id, ..Default::default() }).await;
+                            let goal = actionlib_msgs::GoalID { id, ..Default::default() };
+                            if let Err(e) = cancel.publish(&goal).await {
+                                warn!(instance, "cancelling the open goal: {e}");
+                            }
                             self.opened(instance, false);
                         }
                     }
@@ -683,7 +674,7 @@ fn open_goal(id: &str, req: &OpenRequest) -> ros_cmar::OpenContainerActionGoal {
 }
 
 async fn next_info(
-    sub: &mut Option<roslibrust::ros1::Subscriber<sensor_msgs::CameraInfo>>,
+    sub: &mut Option<Subscriber<sensor_msgs::CameraInfo>>,
 ) -> Option<Result<sensor_msgs::CameraInfo, String>> {
     match sub {
         Some(s) => s.next().await.map(|r| r.map_err(|e| e.to_string())),

@@ -21,19 +21,7 @@ struct Killed(Child);
 
 impl Drop for Killed {
     fn drop(&mut self) {
-        // SIGINT to the one process: roscore (roslaunch) then stops the master and rosout
-        // it started, and rospy shuts down cleanly.
-        let pid = self.0.id().to_string();
-        let _ = Command::new("kill").args(["-INT", &pid]).status();
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        rosmaster::interrupt(&mut self.0, Duration::from_secs(10));
     }
 }
 

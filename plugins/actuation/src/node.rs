@@ -465,12 +465,7 @@ impl Node for ActuationNode {
                 self.pose = Some(odom.pose);
             }
             Msg::ObjectObservations(obs) if input.key == self.keys.objects() => self.observe(obs),
-            other => {
-                return Err(NodeError::Unexpected {
-                    key: input.key.clone(),
-                    schema: other.schema().to_string(),
-                })
-            }
+            other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
     }

@@ -79,12 +79,7 @@ impl Node for MappingNode {
             Msg::ObjectObservations(obs) if input.key == self.objects_key => {
                 self.mapper.observe_objects(obs);
             }
-            other => {
-                return Err(NodeError::Unexpected {
-                    key: input.key.clone(),
-                    schema: other.schema().to_string(),
-                })
-            }
+            other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
     }
@@ -134,10 +129,7 @@ impl Node for MappingNode {
                 .path(req)
                 .map(Msg::PathReply)
                 .map_err(|e| NodeError::Failed(e.to_string())),
-            Some(other) => Err(NodeError::Unexpected {
-                key: key.to_string(),
-                schema: other.schema().to_string(),
-            }),
+            Some(other) => Err(NodeError::unexpected(key, other)),
             None => Err(NodeError::Failed("path query without a PathRequest".into())),
         }
     }

@@ -80,12 +80,7 @@ impl Node for PerceptionNode {
                 self.robot = Some(odom.pose);
                 self.odom_seen = true;
             }
-            other => {
-                return Err(NodeError::Unexpected {
-                    key: input.key.clone(),
-                    schema: other.schema().to_string(),
-                })
-            }
+            other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
     }

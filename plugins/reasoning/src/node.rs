@@ -424,12 +424,7 @@ impl Node for PlannerNode {
                 self.statuses.push(s.clone());
             }
             Msg::Odometry(odom) if input.key == self.keys.odom() => self.robot = odom.pose,
-            other => {
-                return Err(NodeError::Unexpected {
-                    key: input.key.clone(),
-                    schema: other.schema().to_string(),
-                })
-            }
+            other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
     }

@@ -77,10 +77,7 @@ fn diag(keys: &Keys, name: &str) -> String {
 fn blob(input: &Input) -> Result<&[u8], NodeError> {
     match input.msg() {
         Msg::Blob(b) => Ok(&b.bytes),
-        other => Err(NodeError::Unexpected {
-            key: input.key.clone(),
-            schema: other.schema().to_string(),
-        }),
+        other => Err(NodeError::unexpected(&input.key, other)),
     }
 }
 

@@ -78,6 +78,16 @@ pub enum NodeError {
     Failed(String),
 }
 
+impl NodeError {
+    /// A message whose schema this node does not take on `key`.
+    pub fn unexpected(key: &str, msg: &Msg) -> Self {
+        NodeError::Unexpected {
+            key: key.to_string(),
+            schema: msg.schema().to_string(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum QueryError {
     #[error("no node serves `{0}`")]

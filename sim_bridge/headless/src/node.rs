@@ -190,18 +190,11 @@ impl SimNode {
                 self.finish();
                 Ok(Msg::SimReply(SimReply::Ok))
             }
-            Some(other) => Err(unexpected(key, other)),
+            Some(other) => Err(NodeError::unexpected(key, other)),
             None => Err(NodeError::Failed(format!(
                 "`{key}` needs a SimControl request"
             ))),
         }
-    }
-}
-
-fn unexpected(key: &str, msg: &Msg) -> NodeError {
-    NodeError::Unexpected {
-        key: key.to_string(),
-        schema: msg.schema().to_string(),
     }
 }
 
@@ -279,7 +272,7 @@ impl Node for SimNode {
         let msg = input.msg();
         if key == self.keys.cmd_vel() {
             let Msg::CmdVel(cmd) = msg else {
-                return Err(unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             if !(cmd.linear.is_finite() && cmd.angular.is_finite()) {
                 return Err(NodeError::Failed(format!(
@@ -292,7 +285,7 @@ impl Node for SimNode {
             Ok(())
         } else if key == self.keys.articulate() {
             let Msg::Articulate(a) = msg else {
-                return Err(unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             if let Some(run) = self.run.as_mut() {
                 run.articulate.push((a.instance, a.action));
@@ -300,14 +293,14 @@ impl Node for SimNode {
             Ok(())
         } else if key == self.keys.task_status() {
             let Msg::TaskStatus(status) = msg else {
-                return Err(unexpected(key, msg));
+                return Err(NodeError::unexpected(key, msg));
             };
             if status.state.is_terminal() {
                 self.finish();
             }
             Ok(())
         } else {
-            Err(unexpected(key, msg))
+            Err(NodeError::unexpected(key, msg))
         }
     }
 
