@@ -43,6 +43,12 @@ enum Command {
     /// Engage (or release) the hardware bridge's e-stop: the base stops until released.
     #[command(after_help = "Example: cmar estop --robot fetch --endpoint tcp/robot.local:7447")]
     Estop(deploy::EstopArgs),
+    /// The headless simulator behind the Fetch's ROS 1 topics, for `cmar up --bridge
+    /// fetch-ros1` without a robot; ground truth on zenoh under `sim/**`.
+    #[command(
+        after_help = "Example: cmar sim-ros --ros-master http://localhost:11311 --endpoint tcp/127.0.0.1:7447 --target remote --seed 3"
+    )]
+    SimRos(cmar_harness::sim_ros::SimRosArgs),
     /// Run one object-search episode through the whole robot graph.
     #[command(
         after_help = "Example: cmar episode --planner cmar --target fork --seed 2 --render episode.png"
@@ -128,6 +134,7 @@ fn main() -> ExitCode {
         Command::Peer(args) => deploy::peer(&args),
         Command::Up(args) => deploy::up(&args),
         Command::Estop(args) => deploy::estop(&args),
+        Command::SimRos(args) => cmar_harness::sim_ros::run(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scene(cmd) => scene_cmd::run(&cmd),
         Command::Episodes(cmd) => scene_cmd::run_episodes(&cmd),

@@ -48,10 +48,42 @@ fn golden() -> Vec<(&'static str, Stamped)> {
             },
         ],
     };
+    let detections = Detections {
+        seq: 5,
+        stamp: 1.5,
+        width: 4,
+        height: 3,
+        detector: "ground-truth".into(),
+        mask: (0..12).map(|i| [0, 1, 0, 3][i % 4]).collect(),
+        detections: vec![
+            Detection {
+                id: 1,
+                instance: Some(1),
+                category: "fridge".into(),
+                score: 1.0,
+                bbox: [1, 0, 2, 3],
+                openable: true,
+                open: false,
+            },
+            Detection {
+                id: 3,
+                instance: None,
+                category: "mug".into(),
+                score: 0.75,
+                bbox: [3, 0, 4, 3],
+                openable: false,
+                open: false,
+            },
+        ],
+    };
     vec![
         (
             "camera_frame",
             stamped(15, 5, "sim", Msg::CameraFrame(Arc::new(frame))),
+        ),
+        (
+            "detections",
+            stamped(15, 5, "sim", Msg::Detections(Arc::new(detections))),
         ),
         (
             "odometry",
@@ -252,16 +284,24 @@ fn rust_encodings_match_the_golden_files_and_decode_back() {
     assert!(mismatches.is_empty(), "golden files: {mismatches:?}");
 }
 
+fn named(name: &str) -> Stamped {
+    golden()
+        .into_iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, s)| s)
+        .expect("a golden message of that name")
+}
+
 #[test]
 fn the_bincode_layout_is_the_documented_one() {
     // The envelope the Python side writes by hand: tick, seq, source length, source.
-    let (_, bytes) = encode(&golden()[1].1, Format::Bincode).expect("odometry encodes");
+    let (_, bytes) = encode(&named("odometry"), Format::Bincode).expect("odometry encodes");
     assert_eq!(&bytes[0..8], &7u64.to_le_bytes());
     assert_eq!(&bytes[8..16], &7u64.to_le_bytes());
     assert_eq!(&bytes[16..24], &3u64.to_le_bytes());
     assert_eq!(&bytes[24..27], b"sim");
     // An enum is a u32 variant index: Articulate{instance u32, action Open = 0}.
-    let (_, bytes) = encode(&golden()[6].1, Format::Bincode).expect("articulate encodes");
+    let (_, bytes) = encode(&named("articulate"), Format::Bincode).expect("articulate encodes");
     let body = &bytes[8 + 8 + 8 + "actuation".len()..];
     assert_eq!(body, [40u32.to_le_bytes(), 0u32.to_le_bytes()].concat());
 }

@@ -7,11 +7,12 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
 use cmar_fetch_ros1::{FetchRos1Config, FetchRos1Node, Shell};
-use cmar_msgs::{Keys, Msg, Safety, TargetSpec, TaskKind, TaskRequest, TaskState};
+use cmar_msgs::{Keys, Msg, Safety, TargetSpec, TaskKind, TaskRequest, TaskState, TaskStatus};
 use cmar_runtime::{Clock, Observer, RunOptions};
 
 use crate::graphs;
@@ -43,6 +44,31 @@ pub fn run(net: &NetArgs, hw: &HardwareArgs, target: &str, planner: &str) -> Res
         net.endpoint = Some(format!("tcp/127.0.0.1:{}", crate::net::free_port()?));
     }
     let _router = crate::net::open_router(&net)?;
+    let stop = crate::net::shutdown_flag()?;
+    search_on_ros(
+        &net,
+        &config,
+        &params,
+        target,
+        planner,
+        hw.search_timeout,
+        &stop,
+    )?;
+    Ok(())
+}
+
+/// One search through the hardware bridge on `config`'s ROS master, the robot nodes in
+/// their own sessions on `net`'s router (which the caller runs): the planner's last
+/// status, terminal unless the search was interrupted or timed out (then an error).
+pub fn search_on_ros(
+    net: &NetArgs,
+    config: &FetchRos1Config,
+    params: &cmar_node::Params,
+    target: &str,
+    planner: &str,
+    timeout_s: f64,
+    stop: &Arc<AtomicBool>,
+) -> Result<TaskStatus> {
     let keys = Keys::new(&params.robot.id)?;
     let (mut shell, link) = Shell::start(config.clone())?;
     eprintln!(
@@ -50,23 +76,22 @@ pub fn run(net: &NetArgs, hw: &HardwareArgs, target: &str, planner: &str) -> Res
         config.ros.master, config.ros.node_name
     );
     let bridge = FetchRos1Node::new(&params.robot.id, link)?;
-    let reasoner = graphs::reasoner_for(planner, &params, Some(&net))?;
+    let reasoner = graphs::reasoner_for(planner, params, Some(net))?;
     let nodes = graphs::robot_nodes_behind(
         &keys,
-        &params,
+        params,
         Box::new(bridge),
         planner,
         reasoner.clone(),
         reasoner,
     )?;
     let (graph, names) = graphs::graph_of(&keys, &nodes)?;
-    let stop = crate::net::shutdown_flag()?;
     let options = RunOptions {
         clock: Clock::WallClock,
         ..RunOptions::default()
     };
-    let handles = graphs::start_all(nodes, &graph, &keys, &net, &options, &stop)?;
-    let result = search(&net, &keys, &names, target, &params, hw, &stop);
+    let handles = graphs::start_all(nodes, &graph, &keys, net, &options, stop)?;
+    let result = search(net, &keys, &names, target, params, timeout_s, stop);
     stop.store(true, Ordering::SeqCst);
     for h in handles {
         h.join()?;
@@ -89,9 +114,9 @@ fn search(
     names: &[String],
     target: &str,
     params: &cmar_node::Params,
-    hw: &HardwareArgs,
+    timeout_s: f64,
     stop: &AtomicBool,
-) -> Result<()> {
+) -> Result<TaskStatus> {
     let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "operator")?;
     crate::episode::wait_alive(&observer, names, Duration::from_secs(30))?;
     let (_sub, statuses) = observer.subscribe(&keys.task_status())?;
@@ -106,7 +131,7 @@ fn search(
     )?;
     eprintln!("cmar up: searching for `{target}`");
     let started = Instant::now();
-    let limit = Duration::from_secs_f64(hw.search_timeout);
+    let limit = Duration::from_secs_f64(timeout_s);
     loop {
         if stop.load(Ordering::SeqCst) {
             bail!("interrupted");
@@ -136,11 +161,11 @@ fn search(
                             s.steps,
                             started.elapsed().as_secs_f64()
                         );
-                        return Ok(());
+                        return Ok(s);
                     }
                     TaskState::Failed(why) => {
                         println!("failed after {} steps: {why}", s.steps);
-                        return Ok(());
+                        return Ok(s);
                     }
                 }
             }

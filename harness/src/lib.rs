@@ -12,5 +12,6 @@ pub mod instructions;
 pub mod llm_gateway;
 pub mod net;
 pub mod pybullet;
+pub mod sim_ros;
 
 pub use net::NetArgs;

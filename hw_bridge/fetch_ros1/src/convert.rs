@@ -46,17 +46,20 @@ pub fn intrinsics(info: &sensor_msgs::CameraInfo) -> Result<Intrinsics, String> 
     if !(cx.is_finite() && cy.is_finite()) {
         return Err(format!("camera_info has principal point ({cx}, {cy})"));
     }
+    // ROS puts pixel (u, v)'s centre at (u, v); cmar at (u + 0.5, v + 0.5) (see
+    // `Intrinsics`): the same principal point is half a pixel further in cmar's terms.
     Ok(Intrinsics {
         width: info.width,
         height: info.height,
         fx,
         fy,
-        cx,
-        cy,
+        cx: cx + 0.5,
+        cy: cy + 0.5,
     })
 }
 
-/// Intrinsics of the same camera after box-filtering by `factor`.
+/// Intrinsics of the same camera after box-filtering by `factor`. In cmar's convention
+/// pixel edges sit on integers, so every image coordinate simply divides by the factor.
 pub fn scaled(i: Intrinsics, factor: u32) -> Intrinsics {
     let f = factor as f64;
     Intrinsics {
@@ -64,8 +67,8 @@ pub fn scaled(i: Intrinsics, factor: u32) -> Intrinsics {
         height: i.height / factor,
         fx: i.fx / f,
         fy: i.fy / f,
-        cx: (i.cx + 0.5) / f - 0.5,
-        cy: (i.cy + 0.5) / f - 0.5,
+        cx: i.cx / f,
+        cy: i.cy / f,
     }
 }
 
@@ -88,8 +91,8 @@ pub fn pose2(iso: &Isometry3<f64>) -> Pose2 {
 /// A camera frame from a paired RGB and depth image. Depth sets the frame's size: RGB at a
 /// whole multiple of it is box-filtered down (the 160 x 120 downsampled stream), and the
 /// intrinsics are scaled from RGB's camera_info unless `depth_intrinsics` are given.
-/// A real frame has no segmentation: instance ids are all 0 and no labels are set;
-/// objects come from a detector (the detection key).
+/// A real frame has no segmentation: it is sent empty (no 1.2 MB of zeros at 640x480)
+/// with no labels; objects come from a detector on `sensors/head_camera/detections`.
 pub fn camera_frame(
     seq: u64,
     stamp: f64,
@@ -112,7 +115,6 @@ pub fn camera_frame(
         height: depth_msg.height,
         ..intrinsics
     };
-    let n = intrinsics.pixels();
     Ok(CameraFrame {
         seq,
         stamp,
@@ -120,7 +122,7 @@ pub fn camera_frame(
         camera_pose,
         rgb: Bytes::from(rgb),
         depth: Pixels::from(depth),
-        segmentation: Pixels::from(vec![0u32; n]),
+        segmentation: Pixels::from(Vec::<u32>::new()),
         labels: Vec::new(),
     })
 }
@@ -210,11 +212,14 @@ mod tests {
         let f = camera_frame(1, 2.0, &rgb, &depth, k, None, Pose3::default()).unwrap();
         f.check_shape().unwrap();
         assert_eq!(f.intrinsics.fx, 525.0);
+        // ROS's 319.5 is the centre of pixel 319.5 counted from pixel centres: cmar counts
+        // from pixel edges, so the principal point is the image's middle, 320.
+        assert_eq!((f.intrinsics.cx, f.intrinsics.cy), (320.0, 240.0));
         let small = image(160, 120, "32FC1", 4, 0);
         let f = camera_frame(2, 2.0, &rgb, &small, k, None, Pose3::default()).unwrap();
         f.check_shape().unwrap();
         assert_eq!((f.intrinsics.width, f.intrinsics.fx), (160, 525.0 / 4.0));
-        assert!((f.intrinsics.cx - 79.5).abs() < 1e-9);
+        assert!((f.intrinsics.cx - 80.0).abs() < 1e-9);
         let odd = image(150, 120, "32FC1", 4, 0);
         assert!(camera_frame(3, 2.0, &rgb, &odd, k, None, Pose3::default()).is_err());
     }

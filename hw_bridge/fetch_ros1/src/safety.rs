@@ -46,6 +46,18 @@ pub enum Hold {
     },
 }
 
+impl Hold {
+    /// What holds the base, without how long: the status is said again only when this
+    /// changes, not every time the age ticks.
+    pub fn cause(&self) -> String {
+        match self {
+            Hold::EStop(by) => format!("e-stop ({by})"),
+            Hold::NoCommand { .. } => "no command".into(),
+            Hold::Stale { stream, .. } => format!("{stream} stale"),
+        }
+    }
+}
+
 impl fmt::Display for Hold {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

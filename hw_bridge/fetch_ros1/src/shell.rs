@@ -298,7 +298,8 @@ impl BadLog {
     }
 }
 
-async fn subscribe<T: RosMessageType>(
+/// Subscribes `topic`, the error naming it.
+pub async fn subscribe<T: RosMessageType>(
     nh: &NodeHandle,
     topic: &str,
     queue: usize,
@@ -308,7 +309,8 @@ async fn subscribe<T: RosMessageType>(
         .map_err(|e| anyhow!("subscribing {topic}: {e}"))
 }
 
-async fn advertise<T: RosMessageType>(
+/// Advertises `topic` (not latched), the error naming it.
+pub async fn advertise<T: RosMessageType>(
     nh: &NodeHandle,
     topic: &str,
     queue: usize,
@@ -377,8 +379,10 @@ impl Tasks {
                     Err(e) => warn!("publishing {}: {e}", self.config.base.cmd_vel),
                 }
             }
-            let holding = dog.holding().map(|h| h.to_string());
-            if said.as_ref() != Some(&holding) {
+            let hold = dog.holding();
+            let cause = hold.as_ref().map(|h| h.cause());
+            if said.as_ref() != Some(&cause) {
+                let holding = hold.map(|h| h.to_string());
                 match &holding {
                     Some(why) => info!("base held: {why}"),
                     None => info!("base released: commands flow"),
@@ -386,9 +390,9 @@ impl Tasks {
                 self.link.push(Msg::Safety(Safety {
                     stamp: now,
                     stopped: holding.is_some(),
-                    reason: holding.clone().unwrap_or_default(),
+                    reason: holding.unwrap_or_default(),
                 }));
-                said = Some(holding);
+                said = Some(cause);
             }
             if stopping {
                 return;
@@ -483,7 +487,6 @@ impl Tasks {
         let mut pairer: Pairer<sensor_msgs::Image, sensor_msgs::Image> = Pairer::new(c.pair_slop_s);
         let mut k_rgb: Option<Intrinsics> = None;
         let mut k_depth: Option<Intrinsics> = None;
-        let mut seq = 0u64;
         let wants_depth_info = depth_info.is_some();
         loop {
             let pair = tokio::select! {
@@ -529,7 +532,8 @@ impl Tasks {
             let pose = {
                 let tree = lock(&self.tf);
                 let world = self.world_frame(&tree);
-                tree.lookup(&world, &c.optical_frame)
+                // Where the camera was when the image was taken, not where it is now.
+                tree.lookup_at(&world, &c.optical_frame, stamp)
             };
             let pose = match pose {
                 Ok((p, _)) => convert::pose3(&p),
@@ -538,9 +542,12 @@ impl Tasks {
                     continue;
                 }
             };
+            // The frame's number is the camera driver's own (the RGB header's seq): a
+            // detector that reads the ROS image topic names the same frame as one that
+            // reads cmar's.
+            let seq = u64::from(rgb_img.header.seq);
             match convert::camera_frame(seq, stamp, &rgb_img, &depth_img, k, k_depth, pose) {
                 Ok(frame) => {
-                    seq += 1;
                     lock(&self.inputs).camera = Some(self.clock.now());
                     self.counters.frames.fetch_add(1, Ordering::Relaxed);
                     self.link.push(Msg::CameraFrame(Arc::new(frame)));

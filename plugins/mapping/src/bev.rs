@@ -345,7 +345,9 @@ impl Bev {
         for (i, (depth, id)) in frame
             .depth
             .iter()
-            .zip(frame.segmentation.iter())
+            // A real camera has no segmentation (empty): every pixel is then classed
+            // by its height alone, as an unlabelled object.
+            .zip(frame.segmentation.iter().chain(std::iter::repeat(0)))
             .enumerate()
         {
             let d = depth as f64;

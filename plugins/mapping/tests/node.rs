@@ -7,7 +7,7 @@ use std::sync::Arc;
 use cmar_mapping::MappingNode;
 use cmar_msgs::{Cell, Keys, Msg, Odometry, PathGoal, PathRequest, Pose2};
 use cmar_node::{Lockstep, Node, Params};
-use cmar_perception::PerceptionNode;
+use cmar_perception::{ground_truth, PerceptionNode};
 use common::{head_pose, Scene};
 
 fn bus(keys: &Keys, params: &Params) -> Lockstep {
@@ -41,7 +41,12 @@ fn a_frame_gives_one_map_and_topology_and_paths_to_what_perception_saw() {
     let mut bus = bus(&keys, &params);
     let (bev_tap, topo_tap) = (bus.tap(&keys.bev()), bus.tap(&keys.topology()));
     let frame = room().render(&params, head_pose(&params, 0.0, 0.0, 0.0), 1);
+    let detections = ground_truth::detections(&frame);
     bus.inject(&keys.head_camera_frame(), Msg::CameraFrame(Arc::new(frame)));
+    bus.inject(
+        &keys.head_camera_detections(),
+        Msg::Detections(Arc::new(detections)),
+    );
     bus.inject(&keys.odom(), odom(0.0, 0.0, 0.0));
     bus.step();
     assert_eq!(bus.errors(), 0);

@@ -6,6 +6,8 @@ pub enum PerceptionError {
     Shape { seq: u64, reason: String },
     #[error("camera frame {seq}: {reason}")]
     Pose { seq: u64, reason: String },
+    #[error("detections of camera frame {seq}: {reason}")]
+    Detections { seq: u64, reason: String },
     #[error("camera frame {seq}: bad intrinsics: {reason}")]
     Intrinsics { seq: u64, reason: String },
 }

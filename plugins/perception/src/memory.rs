@@ -21,9 +21,26 @@ pub struct Instance {
     pub live: bool,
 }
 
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Ids perception gives the detections no detector tracked start here, above any
+/// simulator's instance ids.
+pub const FIRST_UNTRACKED: u32 = 1 << 31;
+/// An untracked detection is the remembered instance of its category whose box, grown by
+/// this margin, holds the detection's centre (the nearest such one).
+const ASSOCIATION_MARGIN_M: f64 = 0.3;
+
+#[derive(Debug, Clone, PartialEq)]
 pub struct ObjectMemory {
     instances: BTreeMap<u32, Instance>,
+    next_untracked: u32,
+}
+
+impl Default for ObjectMemory {
+    fn default() -> Self {
+        Self {
+            instances: BTreeMap::new(),
+            next_untracked: FIRST_UNTRACKED,
+        }
+    }
 }
 
 impl ObjectMemory {
@@ -66,6 +83,34 @@ impl ObjectMemory {
         inst
     }
 
+    /// The id of an untracked detection of `category` whose points span `bbox`: the
+    /// nearest remembered instance of the category whose grown box holds the box's
+    /// centre, else a fresh id.
+    pub fn associate(&mut self, category: &str, bbox: &Aabb3) -> u32 {
+        let c = centre(bbox);
+        let near = self
+            .instances
+            .iter()
+            .filter(|(_, i)| i.category.eq_ignore_ascii_case(category) && !i.bbox.is_empty())
+            .filter(|(_, i)| {
+                (0..3).all(|a| {
+                    c[a] >= i.bbox.min[a] - ASSOCIATION_MARGIN_M
+                        && c[a] <= i.bbox.max[a] + ASSOCIATION_MARGIN_M
+                })
+            })
+            .map(|(&id, i)| {
+                let d = centre(&i.bbox);
+                (id, (0..3).map(|a| (c[a] - d[a]).powi(2)).sum::<f64>())
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((id, _)) = near {
+            return id;
+        }
+        let id = self.next_untracked;
+        self.next_untracked = self.next_untracked.saturating_add(1);
+        id
+    }
+
     pub fn get_mut(&mut self, instance: u32) -> Option<&mut Instance> {
         self.instances.get_mut(&instance)
     }
@@ -82,5 +127,33 @@ impl ObjectMemory {
             pixels,
             seen: inst.seen,
         })
+    }
+}
+
+fn centre(b: &Aabb3) -> [f64; 3] {
+    [0, 1, 2].map(|a| 0.5 * (b.min[a] + b.max[a]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxed(min: [f64; 3], max: [f64; 3]) -> Aabb3 {
+        Aabb3 { min, max }
+    }
+
+    #[test]
+    fn untracked_detections_join_the_nearest_instance_of_their_category() {
+        let mut m = ObjectMemory::new();
+        let a = m.associate("mug", &boxed([0.0; 3], [0.1; 3]));
+        assert_eq!(a, FIRST_UNTRACKED);
+        m.entry(a, "mug").bbox = boxed([0.0; 3], [0.1; 3]);
+        // Nearby and the same category: the same mug.
+        assert_eq!(m.associate("Mug", &boxed([0.2; 3], [0.3; 3])), a);
+        // Another category at the same place, or the same one far away: new instances.
+        let b = m.associate("bowl", &boxed([0.0; 3], [0.1; 3]));
+        assert_eq!(b, FIRST_UNTRACKED + 1);
+        let c = m.associate("mug", &boxed([2.0; 3], [2.1; 3]));
+        assert_eq!(c, FIRST_UNTRACKED + 2);
     }
 }

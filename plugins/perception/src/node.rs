@@ -1,25 +1,34 @@
-//! `PerceptionNode`: the thin shell that feeds camera frames and container views of each
-//! tick to the core, in arrival order, and publishes one `ObjectObservations` for each.
+//! `PerceptionNode`: the thin shell that pairs each frame's detections with the frame
+//! they are of, feeds them and the container views to the core in arrival order, and
+//! publishes one `ObjectObservations` for each.
 //!
 //! Inputs are buffered and handled in `on_tick` because odometry's key sorts after the
-//! camera's: by then the tick's pose is known and stamped on the observations.
+//! camera's: by then the tick's pose is known and stamped on the observations. Frames
+//! are kept a little longer: a detector on another machine answers a frame after it.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 
-use cmar_msgs::{CameraFrame, ContainerView, Keys, Msg, Pose2};
+use cmar_msgs::{CameraFrame, ContainerView, Detections, Keys, Msg, Pose2};
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use tracing::debug;
 
 use crate::camera::CameraModel;
 use crate::perceive::{Perception, SeenRule};
 
+/// Frames kept for detections still to come: at 15 Hz, half a second of detector lag.
+/// A sim's tick delivers every frame with its detections, so this bounds only the wall
+/// clock; the first tick of a prior delivers many at once and they are paired at once.
+const FRAMES_KEPT: usize = 8;
+
 enum Pending {
-    Frame(Arc<CameraFrame>),
+    Detections(Arc<Detections>),
     View(ContainerView),
 }
 
 pub struct PerceptionNode {
     frame_key: String,
+    detections_key: String,
     view_key: String,
     odom_key: String,
     objects_key: String,
@@ -28,6 +37,8 @@ pub struct PerceptionNode {
     robot: Option<Pose2>,
     odom_seen: bool,
     pending: Vec<Pending>,
+    /// Recent frames, oldest first, awaiting or past their detections.
+    frames: VecDeque<Arc<CameraFrame>>,
 }
 
 impl PerceptionNode {
@@ -36,6 +47,7 @@ impl PerceptionNode {
     pub fn new(keys: &Keys, params: &Params) -> Self {
         Self {
             frame_key: keys.head_camera_frame(),
+            detections_key: keys.head_camera_detections(),
             view_key: keys.container_view(),
             odom_key: keys.odom(),
             objects_key: keys.objects(),
@@ -43,6 +55,7 @@ impl PerceptionNode {
             robot: None,
             odom_seen: false,
             pending: Vec::new(),
+            frames: VecDeque::new(),
         }
     }
 
@@ -55,6 +68,7 @@ impl Node for PerceptionNode {
     fn spec(&self) -> NodeSpec {
         NodeSpec::new(Self::NAME, Role::Robot)
             .subscribe(self.frame_key.clone())
+            .subscribe(self.detections_key.clone())
             .subscribe(self.view_key.clone())
             .subscribe(self.odom_key.clone())
             .publish(self.objects_key.clone())
@@ -71,7 +85,10 @@ impl Node for PerceptionNode {
                 CameraModel::new(&frame.intrinsics, &frame.camera_pose).map_err(|reason| {
                     NodeError::Failed(format!("camera frame {}: {reason}", frame.seq))
                 })?;
-                self.pending.push(Pending::Frame(Arc::clone(frame)));
+                self.frames.push_back(Arc::clone(frame));
+            }
+            Msg::Detections(dets) if input.key == self.detections_key => {
+                self.pending.push(Pending::Detections(Arc::clone(dets)));
             }
             Msg::ContainerView(view) if input.key == self.view_key => {
                 self.pending.push(Pending::View(view.clone()));
@@ -89,9 +106,23 @@ impl Node for PerceptionNode {
         let mut first_error = None;
         for pending in std::mem::take(&mut self.pending) {
             match pending {
-                Pending::Frame(frame) => {
+                Pending::Detections(dets) => {
+                    let Some(frame) = self
+                        .frames
+                        .iter()
+                        .rev()
+                        .find(|f| f.seq == dets.seq && f.stamp == dets.stamp)
+                        .cloned()
+                    else {
+                        first_error.get_or_insert(NodeError::Failed(format!(
+                            "detections of camera frame {} at {} s: no such frame among the \
+                             last {FRAMES_KEPT} received",
+                            dets.seq, dets.stamp
+                        )));
+                        continue;
+                    };
                     let robot = self.robot.filter(|_| self.odom_seen);
-                    match self.core.observe_frame(&frame, robot) {
+                    match self.core.observe(&frame, &dets, robot) {
                         Ok(obs) => {
                             if !self.odom_seen {
                                 self.robot = Some(obs.robot);
@@ -112,6 +143,10 @@ impl Node for PerceptionNode {
                 }
             }
         }
+        // Everything delivered before this tick is paired by now; keep the latest few
+        // for detections still on their way.
+        let excess = self.frames.len().saturating_sub(FRAMES_KEPT);
+        self.frames.drain(..excess);
         first_error.map_or(Ok(()), Err)
     }
 }

@@ -2,14 +2,16 @@
 //! the instances it showed out, with the instance memory updated. Pure and synchronous.
 
 use cmar_msgs::{
-    is_memory_stamp, Aabb3, CameraFrame, ContainerView, InstanceLabel, ObjectObservations,
+    is_memory_stamp, Aabb3, CameraFrame, ContainerView, Detections, ObjectObservations,
     ObservedObject, Pose2,
 };
 use cmar_node::params::CameraParams;
 
 use crate::camera::CameraModel;
 use crate::error::PerceptionError;
+use crate::ground_truth;
 use crate::labels::SurfaceClass;
+use crate::lift::lift;
 use crate::memory::ObjectMemory;
 
 /// The paper's observability rule: an instance is seen once at least `min_pixels` of its
@@ -29,14 +31,6 @@ impl SeenRule {
     }
 }
 
-/// Per-instance evidence gathered over one frame.
-#[derive(Debug, Clone, Copy)]
-struct Tally {
-    bbox: Aabb3,
-    pixels: u32,
-    near: u32,
-}
-
 pub struct Perception {
     rule: SeenRule,
     memory: ObjectMemory,
@@ -54,13 +48,24 @@ impl Perception {
         &self.memory
     }
 
-    /// Back-projects every pixel with a depth, groups the points by instance and updates
-    /// the memory. The observations list the object instances present in this frame, in
-    /// id order, with their remembered (grown) boxes. `robot` defaults to the pose under
-    /// the camera when no odometry is known.
+    /// A simulated frame through its ground-truth detections (`ground_truth`): what the
+    /// node does when a simulator bridge publishes both.
     pub fn observe_frame(
         &mut self,
         frame: &CameraFrame,
+        robot: Option<Pose2>,
+    ) -> Result<ObjectObservations, PerceptionError> {
+        self.observe(frame, &ground_truth::detections(frame), robot)
+    }
+
+    /// Lifts the detections of one frame with its depth and updates the memory. The
+    /// observations list the object instances detected in this frame, in the
+    /// detections' order, with their remembered (grown) boxes. `robot` defaults to the
+    /// pose under the camera when no odometry is known.
+    pub fn observe(
+        &mut self,
+        frame: &CameraFrame,
+        dets: &Detections,
         robot: Option<Pose2>,
     ) -> Result<ObjectObservations, PerceptionError> {
         let seq = frame.seq;
@@ -69,58 +74,30 @@ impl Perception {
             .map_err(|reason| PerceptionError::Shape { seq, reason })?;
         let cam = CameraModel::new(&frame.intrinsics, &frame.camera_pose)
             .map_err(|reason| PerceptionError::Pose { seq, reason })?;
+        check_pairing(frame, dets)?;
 
-        // Labels sorted by id: a pixel finds its label by binary search, and the tallies
-        // are a Vec parallel to it, so nothing here depends on hash order.
-        let mut labels: Vec<&InstanceLabel> = frame
-            .labels
-            .iter()
-            .filter(|l| l.instance != 0 && SurfaceClass::of(&l.category) == SurfaceClass::Object)
+        // Surfaces are the map's business, whoever labelled them; a detection id seen
+        // twice counts once.
+        let mut keep: Vec<usize> = (0..dets.detections.len())
+            .filter(|&k| SurfaceClass::of(&dets.detections[k].category) == SurfaceClass::Object)
             .collect();
-        labels.sort_by_key(|l| l.instance);
-        labels.dedup_by_key(|l| l.instance);
-        let mut tallies = vec![
-            Tally {
-                bbox: Aabb3::empty(),
-                pixels: 0,
-                near: 0,
-            };
-            labels.len()
-        ];
-
-        let width = frame.intrinsics.width;
-        // Segmentation comes in runs of one id: remember the last lookup.
-        let mut last: (u32, Option<usize>) = (0, None);
-        for (i, (depth, id)) in frame
-            .depth
-            .iter()
-            .zip(frame.segmentation.iter())
-            .enumerate()
-        {
-            let d = depth as f64;
-            if id == 0 || !(d.is_finite() && d > 0.0) {
-                continue;
-            }
-            if id != last.0 {
-                last = (id, labels.binary_search_by_key(&id, |l| l.instance).ok());
-            }
-            let Some(k) = last.1 else { continue };
-            let (u, v) = ((i % width as usize) as u32, (i / width as usize) as u32);
-            let t = &mut tallies[k];
-            t.bbox.grow(cam.point(u, v, d));
-            t.pixels += 1;
-            if d <= self.rule.max_depth {
-                t.near += 1;
-            }
-        }
+        keep.sort_by_key(|&k| dets.detections[k].id);
+        keep.dedup_by_key(|k| dets.detections[*k].id);
+        keep.sort_unstable();
+        let lifted = lift(frame, &cam, dets, &keep, self.rule.max_depth);
 
         let memory = is_memory_stamp(frame.stamp);
         let mut objects = Vec::new();
-        for (label, tally) in labels.iter().zip(&tallies) {
+        for (&k, tally) in keep.iter().zip(&lifted) {
             if tally.pixels == 0 {
                 continue;
             }
-            let inst = self.memory.entry(label.instance, &label.category);
+            let det = &dets.detections[k];
+            let id = match det.instance {
+                Some(id) => id,
+                None => self.memory.associate(&det.category, &tally.bbox),
+            };
+            let inst = self.memory.entry(id, &det.category);
             inst.bbox = if !memory && !inst.live {
                 // The first live look replaces what memory said: the object may have
                 // moved since.
@@ -130,10 +107,10 @@ impl Perception {
             };
             inst.live |= !memory;
             inst.max_pixels = inst.max_pixels.max(tally.pixels);
-            inst.openable = label.openable;
-            inst.open = label.open;
+            inst.openable = det.openable;
+            inst.open = det.open;
             inst.seen |= !memory && tally.near >= self.rule.min_pixels;
-            objects.extend(self.memory.observed(label.instance, tally.pixels));
+            objects.extend(self.memory.observed(id, tally.pixels));
         }
         Ok(ObjectObservations {
             stamp: frame.stamp,
@@ -188,4 +165,35 @@ impl Perception {
 
 fn valid_box(b: &Aabb3) -> bool {
     !b.is_empty() && b.min.iter().chain(&b.max).all(|v| v.is_finite())
+}
+
+/// Detections belong to the frame of their seq and stamp, at the frame's size.
+fn check_pairing(frame: &CameraFrame, dets: &Detections) -> Result<(), PerceptionError> {
+    let seq = frame.seq;
+    let mismatch = |reason: String| Err(PerceptionError::Detections { seq, reason });
+    if dets.seq != frame.seq || dets.stamp != frame.stamp {
+        return mismatch(format!(
+            "detections are of frame {} at {} s, not of this one at {} s",
+            dets.seq, dets.stamp, frame.stamp
+        ));
+    }
+    let k = &frame.intrinsics;
+    if (dets.width, dets.height) != (k.width, k.height) {
+        return mismatch(format!(
+            "detections are {}x{} but the frame is {}x{}: scale boxes and masks to the frame",
+            dets.width, dets.height, k.width, k.height
+        ));
+    }
+    dets.check_shape()
+        .map_err(|reason| PerceptionError::Detections { seq, reason })?;
+    if let Some(d) = dets.detections.iter().find(|d| {
+        let [u0, v0, u1, v1] = d.bbox;
+        u0 >= u1 || v0 >= v1 || u1 > k.width || v1 > k.height
+    }) {
+        return mismatch(format!(
+            "detection {} has box {:?} outside the {}x{} frame",
+            d.id, d.bbox, k.width, k.height
+        ));
+    }
+    Ok(())
 }

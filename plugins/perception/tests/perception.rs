@@ -3,11 +3,12 @@
 use std::sync::Arc;
 
 use cmar_msgs::{
-    Aabb3, CameraFrame, ContainerView, InstanceLabel, Intrinsics, Keys, Msg, Odometry, Pose2,
-    Relation, ViewedObject,
+    Aabb3, CameraFrame, ContainerView, Detection, Detections, InstanceLabel, Intrinsics, Keys, Msg,
+    Odometry, Pose2, Relation, ViewedObject,
 };
 use cmar_node::{lockstep::StepOutcome, Lockstep, Node, Params};
-use cmar_perception::{optical_pose, Perception, PerceptionNode, SeenRule};
+use cmar_perception::memory::FIRST_UNTRACKED;
+use cmar_perception::{ground_truth, optical_pose, Perception, PerceptionNode, SeenRule};
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -229,7 +230,12 @@ fn the_node_stamps_the_ticks_odometry_on_each_frame() {
     let f = frame([0.0, 0.0, 1.0], 0.0, vec![label(4, "chair")], |u, v| {
         block(100, u, v).then_some((2.0, 4))
     });
+    let dets = ground_truth::detections(&f);
     bus.inject(&keys.head_camera_frame(), Msg::CameraFrame(Arc::new(f)));
+    bus.inject(
+        &keys.head_camera_detections(),
+        Msg::Detections(Arc::new(dets)),
+    );
     let odom = Odometry {
         pose: Pose2::new(0.2, -0.1, 0.3),
         ..Odometry::default()
@@ -246,4 +252,114 @@ fn the_node_stamps_the_ticks_odometry_on_each_frame() {
         }
         other => panic!("unexpected {other:?}"),
     }
+}
+
+/// What a real camera sends: no segmentation, no labels, depth only.
+fn real(mut f: CameraFrame) -> CameraFrame {
+    f.segmentation = Vec::<u32>::new().into();
+    f.labels.clear();
+    f
+}
+
+/// A box-only detection of the 10 x 10 block at (80, 60), untracked.
+fn boxed_mug(f: &CameraFrame) -> Detections {
+    Detections {
+        seq: f.seq,
+        stamp: f.stamp,
+        width: W,
+        height: H,
+        detector: "open-vocabulary".into(),
+        mask: Vec::<u32>::new().into(),
+        detections: vec![Detection {
+            id: 1,
+            instance: None,
+            category: "mug".into(),
+            score: 0.8,
+            bbox: [78, 58, 92, 72],
+            openable: false,
+            open: false,
+        }],
+    }
+}
+
+#[test]
+fn a_real_frame_with_a_box_only_detection_gives_a_world_object() {
+    let mut p = Perception::new(rule());
+    // The mug at 2 m in front of a wall at 4 m: the box is 2 px too large all round.
+    let f = real(frame([0.0, 0.0, 1.0], 0.0, vec![], |u, v| {
+        Some(if block(100, u, v) { (2.0, 1) } else { (4.0, 0) })
+    }));
+    let obs = p.observe(&f, &boxed_mug(&f), None).unwrap();
+    assert_eq!(obs.objects.len(), 1);
+    let o = &obs.objects[0];
+    assert_eq!(
+        (o.instance, o.category.as_str(), o.pixels),
+        (FIRST_UNTRACKED, "mug", 100)
+    );
+    assert!(o.seen, "100 pixels at 2 m pass the seen rule");
+    assert!(
+        (o.bbox.min[0] - 2.0).abs() < 1e-6 && (o.bbox.max[0] - 2.0).abs() < 1e-6,
+        "the box lies on the mug's face, not the wall: {:?}",
+        o.bbox
+    );
+    // The same mug seen again from a little to the side is the same instance.
+    let f2 = real(frame([0.0, 0.05, 1.0], 0.0, vec![], |u, v| {
+        Some(if block(100, u, v) { (2.0, 1) } else { (4.0, 0) })
+    }));
+    let again = p.observe(&f2, &boxed_mug(&f2), None).unwrap();
+    assert_eq!(again.objects[0].instance, FIRST_UNTRACKED);
+    assert_eq!(p.memory().len(), 1);
+}
+
+#[test]
+fn detections_must_be_of_their_frame() {
+    let mut p = Perception::new(rule());
+    let f = real(frame([0.0; 3], 0.0, vec![], |_, _| Some((2.0, 0))));
+    let mut other = boxed_mug(&f);
+    other.seq += 1;
+    let e = p.observe(&f, &other, None).unwrap_err().to_string();
+    assert!(e.contains("not of this one"), "{e}");
+    let mut small = boxed_mug(&f);
+    small.width = W / 2;
+    let e = p.observe(&f, &small, None).unwrap_err().to_string();
+    assert!(e.contains("scale boxes"), "{e}");
+}
+
+#[test]
+fn the_node_pairs_late_detections_with_an_earlier_frame_and_refuses_unknown_ones() {
+    let keys = Keys::new("r").unwrap();
+    let node = PerceptionNode::new(&keys, &Params::default());
+    let mut bus = Lockstep::new(vec![Box::new(node) as Box<dyn Node>], &keys.sim_all()).unwrap();
+    let tap = bus.tap(&keys.objects());
+    let f = real(frame([0.0, 0.0, 1.0], 0.0, vec![], |u, v| {
+        Some(if block(100, u, v) { (2.0, 1) } else { (4.0, 0) })
+    }));
+    let dets = boxed_mug(&f);
+    // The frame alone: nothing to report yet.
+    bus.inject(&keys.head_camera_frame(), Msg::CameraFrame(Arc::new(f)));
+    bus.step();
+    assert!(bus.drain_tap(tap).is_empty());
+    // The detector's answer a tick later finds its frame.
+    bus.inject(
+        &keys.head_camera_detections(),
+        Msg::Detections(Arc::new(dets.clone())),
+    );
+    bus.step();
+    let out = bus.drain_tap(tap);
+    assert_eq!(out.len(), 1);
+    let Msg::ObjectObservations(obs) = out[0].msg() else {
+        panic!("not observations")
+    };
+    assert_eq!(obs.objects[0].category, "mug");
+    assert_eq!(bus.errors(), 0);
+    // Detections of a frame perception never received are an input error.
+    let mut stray = dets;
+    stray.seq = 99;
+    bus.inject(
+        &keys.head_camera_detections(),
+        Msg::Detections(Arc::new(stray)),
+    );
+    bus.step();
+    assert_eq!(bus.errors(), 1);
+    assert!(bus.drain_tap(tap).is_empty());
 }

@@ -177,6 +177,7 @@ pub fn encode(s: &Stamped, format: Format) -> Result<(WireEncoding, Vec<u8>), Co
         Msg::Blob(b) => enc(s, b, format),
         Msg::TickDone(b) => enc(s, b, format),
         Msg::Safety(b) => enc(s, b, format),
+        Msg::Detections(b) => enc(s, b.as_ref(), format),
     }?;
     Ok((WireEncoding::new(format, s.msg.schema()), bytes))
 }
@@ -264,6 +265,7 @@ pub fn decode(
         Schema::Blob => dec(bytes, enc, Msg::Blob),
         Schema::TickDone => dec(bytes, enc, Msg::TickDone),
         Schema::Safety => dec(bytes, enc, Msg::Safety),
+        Schema::Detections => dec(bytes, enc, |b: Detections| Msg::Detections(Arc::new(b))),
     }
 }
 

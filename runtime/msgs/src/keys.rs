@@ -5,6 +5,7 @@
 //! | key (under `cmar/<robot>/`)  | schema            | published by           |
 //! |------------------------------|-------------------|------------------------|
 //! | `sensors/head_camera/frame`  | CameraFrame       | bridge                 |
+//! | `sensors/head_camera/detections` | Detections    | detector (sim: bridge) |
 //! | `sensors/odom`               | Odometry          | bridge                 |
 //! | `sensors/container_view`     | ContainerView     | bridge                 |
 //! | `perception/objects`         | ObjectObservations| perception             |
@@ -23,6 +24,7 @@
 //! | `safety/status`              | Safety            | bridge                 |
 //! | `sim/control` (queryable)    | SimControl → SimReply | bridge only        |
 //! | `sim/ground_truth` (queryable)| → GroundTruth    | bridge only (metrics)  |
+//! | `sim/head_camera/detections` | Detections        | ROS emulator (truth)   |
 //! | `tick/<node>`                | TickDone          | every node             |
 //! | `diag/<name>`                | Blob              | tests and benchmarks   |
 //! | `alive/<node>`               | liveliness token  | every node             |
@@ -61,10 +63,11 @@ pub enum Schema {
     Blob,
     TickDone,
     Safety,
+    Detections,
 }
 
 impl Schema {
-    pub const ALL: [Schema; 22] = [
+    pub const ALL: [Schema; 23] = [
         Schema::CameraFrame,
         Schema::Odometry,
         Schema::ContainerView,
@@ -87,6 +90,7 @@ impl Schema {
         Schema::Blob,
         Schema::TickDone,
         Schema::Safety,
+        Schema::Detections,
     ];
 
     /// The schema's name on the wire, e.g. `cmar.Odometry`.
@@ -114,6 +118,7 @@ impl Schema {
             Schema::Blob => "cmar.Blob",
             Schema::TickDone => "cmar.TickDone",
             Schema::Safety => "cmar.Safety",
+            Schema::Detections => "cmar.Detections",
         }
     }
 
@@ -163,6 +168,7 @@ pub struct Keys {
 /// Key suffixes under the robot root, with their schema.
 const TOPICS: &[(&str, Schema)] = &[
     ("sensors/head_camera/frame", Schema::CameraFrame),
+    ("sensors/head_camera/detections", Schema::Detections),
     ("sensors/odom", Schema::Odometry),
     ("sensors/container_view", Schema::ContainerView),
     ("perception/objects", Schema::ObjectObservations),
@@ -178,6 +184,7 @@ const TOPICS: &[(&str, Schema)] = &[
     ("task/status", Schema::TaskStatus),
     ("safety/estop", Schema::Safety),
     ("safety/status", Schema::Safety),
+    ("sim/head_camera/detections", Schema::Detections),
 ];
 
 impl Keys {
@@ -199,6 +206,9 @@ impl Keys {
 
     pub fn head_camera_frame(&self) -> String {
         self.key("sensors/head_camera/frame")
+    }
+    pub fn head_camera_detections(&self) -> String {
+        format!("{}/sensors/head_camera/detections", self.root)
     }
     pub fn odom(&self) -> String {
         self.key("sensors/odom")
@@ -257,6 +267,10 @@ impl Keys {
         self.key("sim/ground_truth")
     }
     /// Everything under `sim/`: only bridges and metrics may touch it.
+    /// Ground-truth detections of the ROS emulator's images, for the example detector.
+    pub fn sim_detections(&self) -> String {
+        format!("{}/sim/head_camera/detections", self.root)
+    }
     pub fn sim_all(&self) -> String {
         self.key("sim/**")
     }

@@ -31,6 +31,7 @@ pub enum Msg {
     Blob(Blob),
     TickDone(TickDone),
     Safety(Safety),
+    Detections(Arc<Detections>),
 }
 
 impl Msg {
@@ -58,6 +59,7 @@ impl Msg {
             Msg::Blob(_) => Schema::Blob,
             Msg::TickDone(_) => Schema::TickDone,
             Msg::Safety(_) => Schema::Safety,
+            Msg::Detections(_) => Schema::Detections,
         }
     }
 }

@@ -41,6 +41,38 @@ fn frame() -> CameraFrame {
     }
 }
 
+fn detections() -> Detections {
+    let (w, h) = (6u32, 4u32);
+    Detections {
+        seq: 12,
+        stamp: 1.25,
+        width: w,
+        height: h,
+        detector: "ground-truth".into(),
+        mask: (0..w * h).map(|i| i % 3).collect(),
+        detections: vec![
+            Detection {
+                id: 1,
+                instance: Some(1),
+                category: "cabinet".into(),
+                score: 1.0,
+                bbox: [0, 0, 6, 4],
+                openable: true,
+                open: false,
+            },
+            Detection {
+                id: 2,
+                instance: None,
+                category: "mug".into(),
+                score: 0.5,
+                bbox: [1, 0, 6, 4],
+                openable: false,
+                open: false,
+            },
+        ],
+    }
+}
+
 fn bbox() -> Aabb3 {
     Aabb3 {
         min: [0.0, 0.5, 0.0],
@@ -63,6 +95,7 @@ fn bev() -> BevMap {
 pub fn sample(schema: Schema) -> Msg {
     match schema {
         Schema::CameraFrame => Msg::CameraFrame(Arc::new(frame())),
+        Schema::Detections => Msg::Detections(Arc::new(detections())),
         Schema::Odometry => Msg::Odometry(Odometry {
             stamp: 0.7,
             pose: Pose2::new(1.0, -2.0, 0.5),
@@ -259,6 +292,24 @@ pub fn broken(schema: Schema) -> Vec<(Msg, &'static str)> {
                     Msg::CameraFrame(Arc::new(nan_pose)),
                     "translation[1] is NaN",
                 ),
+            ]
+        }
+        Schema::Detections => {
+            let mut short = detections();
+            short.mask.modify(|m| {
+                m.pop();
+            });
+            let mut box_out = detections();
+            box_out.detections[0].bbox = [0, 0, 7, 4];
+            let mut twice = detections();
+            twice.detections[1].id = 1;
+            let mut score = detections();
+            score.detections[1].score = f32::NAN;
+            vec![
+                (Msg::Detections(Arc::new(short)), "mask has 23 pixels"),
+                (Msg::Detections(Arc::new(box_out)), "outside the 6x4 image"),
+                (Msg::Detections(Arc::new(twice)), "appears twice"),
+                (Msg::Detections(Arc::new(score)), "score is NaN"),
             ]
         }
         Schema::Odometry => vec![(

@@ -61,7 +61,9 @@ pub fn is_memory_stamp(stamp: f64) -> bool {
 /// One head-camera frame: RGB, metric depth, instance segmentation, all row-major.
 ///
 /// `depth` is in metres along the optical axis, 0 where nothing was hit;
-/// `segmentation` holds instance ids, 0 for no object. `labels` names every id present.
+/// `segmentation` holds instance ids, 0 for no object, and is empty when the camera has
+/// none (a real one): objects then come from a detector (`Detections`). `labels` names
+/// every id present.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraFrame {
     pub seq: u64,
@@ -95,10 +97,64 @@ impl CameraFrame {
                 self.depth.len()
             ));
         }
-        if self.segmentation.len() != n {
+        if !self.segmentation.is_empty() && self.segmentation.len() != n {
             return Err(format!(
-                "segmentation has {} pixels, expected {n}",
+                "segmentation has {} pixels, expected {n} or none",
                 self.segmentation.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What a detector found in one camera frame: a category per detection, a box and,
+/// when the detector segments, the detection's pixels. Perception lifts each detection
+/// to a world object with the frame's depth. The simulator bridges publish their ground
+/// truth this way, so perception has one code path for simulated and real frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detections {
+    /// `seq` and `stamp` of the `CameraFrame` these detections are of.
+    pub seq: u64,
+    pub stamp: f64,
+    /// Size of the image the boxes and the mask refer to (the frame's).
+    pub width: u32,
+    pub height: u32,
+    /// Who detected: `ground-truth` for a simulator, else the model's name.
+    pub detector: String,
+    /// Row-major, `width * height` values: the `id` of the detection covering each pixel,
+    /// 0 for none. Empty when the detector gives boxes only.
+    pub mask: Pixels<u32>,
+    pub detections: Vec<Detection>,
+}
+
+/// One detected instance in a frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Non-zero and unique in its message: the value of its pixels in `mask`.
+    pub id: u32,
+    /// A persistent instance id the detector vouches for (the simulator's ground truth,
+    /// or a tracker's): perception keeps its memory under it. `None` lets perception
+    /// associate the detection with a remembered instance of the category by position.
+    pub instance: Option<u32>,
+    pub category: String,
+    /// Detector confidence in 0..=1.
+    pub score: f32,
+    /// Pixel box `[u0, v0, u1, v1]`, `u1` and `v1` exclusive.
+    pub bbox: [u32; 4],
+    /// A handle is visible: the object can be opened.
+    pub openable: bool,
+    /// The object is visibly open.
+    pub open: bool,
+}
+
+impl Detections {
+    /// Checks that the mask, when present, has `width * height` pixels.
+    pub fn check_shape(&self) -> Result<(), String> {
+        let n = self.width as usize * self.height as usize;
+        if !self.mask.is_empty() && self.mask.len() != n {
+            return Err(format!(
+                "mask has {} pixels, expected {n} or none",
+                self.mask.len()
             ));
         }
         Ok(())

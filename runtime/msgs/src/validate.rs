@@ -31,6 +31,7 @@ pub fn check(msg: &Msg) -> Result<(), String> {
         Msg::ActuationStatus(s) => finite_non_negative("driven", s.driven),
         Msg::GroundTruth(g) => ground_truth(g),
         Msg::Safety(s) => stamp(s.stamp),
+        Msg::Detections(d) => detections(d),
         Msg::PlanDecision(_)
         | Msg::SceneGraph(_)
         | Msg::Articulate(_)
@@ -97,15 +98,50 @@ fn point(what: &str, p: &[f64; 2]) -> Result<(), String> {
     all_finite(what, p)
 }
 
+fn image_size(width: u32, height: u32) -> Result<(), String> {
+    if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "image size {width}x{height} outside 1..={MAX_IMAGE_SIDE}"
+        ));
+    }
+    Ok(())
+}
+
+fn detections(d: &Detections) -> Result<(), String> {
+    stamp(d.stamp)?;
+    image_size(d.width, d.height)?;
+    d.check_shape()?;
+    let mut ids: Vec<u32> = Vec::with_capacity(d.detections.len());
+    for (i, det) in d.detections.iter().enumerate() {
+        if det.id == 0 {
+            return Err(format!("detections[{i}].id is 0, which marks no detection"));
+        }
+        if !(det.score.is_finite() && (0.0..=1.0).contains(&det.score)) {
+            return Err(format!(
+                "detections[{i}].score is {}, not in 0..=1",
+                det.score
+            ));
+        }
+        let [u0, v0, u1, v1] = det.bbox;
+        if u0 >= u1 || v0 >= v1 || u1 > d.width || v1 > d.height {
+            return Err(format!(
+                "detections[{i}].bbox {:?} is empty or outside the {}x{} image",
+                det.bbox, d.width, d.height
+            ));
+        }
+        ids.push(det.id);
+    }
+    ids.sort_unstable();
+    if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("detection id {} appears twice", w[0]));
+    }
+    Ok(())
+}
+
 fn camera_frame(f: &CameraFrame) -> Result<(), String> {
     stamp(f.stamp)?;
     let k = &f.intrinsics;
-    if k.width == 0 || k.height == 0 || k.width > MAX_IMAGE_SIDE || k.height > MAX_IMAGE_SIDE {
-        return Err(format!(
-            "image size {}x{} outside 1..={MAX_IMAGE_SIDE}",
-            k.width, k.height
-        ));
-    }
+    image_size(k.width, k.height)?;
     all_finite("intrinsics", &[k.fx, k.fy, k.cx, k.cy])?;
     if k.fx <= 0.0 || k.fy <= 0.0 {
         return Err(format!(

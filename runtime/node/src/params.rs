@@ -78,8 +78,11 @@ pub struct CameraParams {
     pub max_depth: f64,
     /// A new frame is rendered after this much translation (metres) ...
     pub render_every_m: f64,
-    /// ... or this much rotation (degrees).
+    /// ... or this much rotation (degrees) ...
     pub render_every_deg: f64,
+    /// ... or, when positive, this much time (seconds): a camera stream that a bridge's
+    /// staleness rule can watch (the ROS emulator). 0 (the benchmarks): off.
+    pub render_every_s: f64,
     /// An instance is seen with at least this many pixels ...
     pub seen_min_pixels: u32,
     /// ... within this depth (metres).
@@ -274,6 +277,7 @@ impl Default for CameraParams {
             max_depth: 5.0,
             render_every_m: 0.25,
             render_every_deg: 10.0,
+            render_every_s: 0.0,
             seen_min_pixels: 3,
             seen_max_depth: 5.0,
             height_m: 1.06,
@@ -376,6 +380,12 @@ impl Params {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{field}: must be a positive number, got {v}"));
             }
+        }
+        let every_s = self.camera.render_every_s;
+        if !(every_s.is_finite() && every_s >= 0.0) {
+            return Err(format!(
+                "camera.render_every_s: must be 0 (off) or a positive number, got {every_s}"
+            ));
         }
         for (field, v, limit) in [
             (

@@ -8,10 +8,11 @@ use std::sync::Arc;
 
 use cmar_msgs::keys::InvalidId;
 use cmar_msgs::{
-    ArticulateAction, CmdVel, ContainerView, GroundTruth, Keys, Msg, Odometry, Pose2, Relation,
-    SimControl, SimReply, TaskRequest, ViewedObject,
+    ArticulateAction, CameraFrame, CmdVel, ContainerView, GroundTruth, Keys, Msg, Odometry, Pose2,
+    Relation, SimControl, SimReply, TaskRequest, ViewedObject,
 };
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
+use cmar_perception::ground_truth;
 use tracing::debug;
 
 use crate::camera::{seen_instances, Camera, Geometry};
@@ -52,6 +53,8 @@ struct Run {
     /// Episode ticks processed so far.
     ticks: u64,
     last_frame: Option<Pose2>,
+    /// Sim time of the last frame rendered.
+    last_frame_stamp: f64,
     frame_seq: u64,
     cmd: CmdVel,
     articulate: Vec<(u32, ArticulateAction)>,
@@ -121,6 +124,7 @@ impl SimNode {
             world,
             ticks: 0,
             last_frame: None,
+            last_frame_stamp: 0.0,
             frame_seq: 0,
             cmd: CmdVel::default(),
             articulate: Vec::new(),
@@ -261,6 +265,7 @@ impl Node for SimNode {
             .subscribe(k.task_status())
             .publish(k.odom())
             .publish(k.head_camera_frame())
+            .publish(k.head_camera_detections())
             .publish(k.container_view())
             .publish(k.task_request())
             .serve(k.sim_control())
@@ -360,7 +365,7 @@ impl Node for SimNode {
                     prior::deliver(&before, &block, &self.camera, run.frame_seq, MEMORY_STAMP);
                 run.frame_seq += frames.len() as u64;
                 for f in frames {
-                    ctx.publish(self.keys.head_camera_frame(), Msg::CameraFrame(Arc::new(f)));
+                    publish_frame(ctx, &self.keys, f);
                 }
                 for v in prior_views {
                     ctx.publish(self.keys.container_view(), Msg::ContainerView(v));
@@ -374,6 +379,8 @@ impl Node for SimNode {
                 last.distance_to(pose.xy()) >= c.render_every_m
                     || wrap_angle(pose.yaw - last.yaw).abs().to_degrees() >= c.render_every_deg
                     || run.geometry_stale
+                    || (c.render_every_s > 0.0
+                        && stamp - run.last_frame_stamp >= c.render_every_s - 1e-9)
             }
         };
         if due {
@@ -386,15 +393,13 @@ impl Node for SimNode {
                 .render(&run.geometry, pose, run.frame_seq, stamp);
             run.frame_seq += 1;
             run.last_frame = Some(pose);
+            run.last_frame_stamp = stamp;
             for id in seen_instances(&frame, c.seen_min_pixels, c.seen_max_depth) {
                 if let Some(Entity::Object(i)) = run.world.ids().entity(id) {
                     run.world.mark_seen(i);
                 }
             }
-            ctx.publish(
-                self.keys.head_camera_frame(),
-                Msg::CameraFrame(Arc::new(frame)),
-            );
+            publish_frame(ctx, &self.keys, frame);
         }
         if run.world.is_stopped() {
             let facing = REACH_FACING_DEG.to_radians();
@@ -437,4 +442,15 @@ impl Node for SimNode {
     fn is_idle(&self) -> bool {
         self.run.as_ref().is_none_or(|r| r.finished)
     }
+}
+
+/// A frame and its ground-truth detections: the simulator is its own perfect detector,
+/// on the same key a real detector publishes on.
+fn publish_frame(ctx: &mut Ctx<'_>, keys: &Keys, frame: CameraFrame) {
+    let detections = ground_truth::detections(&frame);
+    ctx.publish(keys.head_camera_frame(), Msg::CameraFrame(Arc::new(frame)));
+    ctx.publish(
+        keys.head_camera_detections(),
+        Msg::Detections(Arc::new(detections)),
+    );
 }

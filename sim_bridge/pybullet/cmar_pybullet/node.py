@@ -11,9 +11,10 @@ nodes cannot tell it from the headless `SimNode`:
   subscribes to; all such edges are delayed for rank 0) has announced `TickDone(k-1)` and
   as many of its messages as the marker counts on the bridge's keys have arrived, or a
   later marker shows tick k-1 is as complete as it will be;
-- the outputs of tick k are published with per-key sequence numbers, then
-  `TickDone{node: "sim", counts}` (keys in byte order, as a BTreeMap iterates) on
-  `tick/sim` with seq = tick;
+- the outputs of tick k (each camera frame with its ground-truth `Detections` on
+  `sensors/head_camera/detections`: see `SimCore.on_tick`) are published with per-key
+  sequence numbers, then `TickDone{node: "sim", counts}` (keys in byte order, as a
+  BTreeMap iterates) on `tick/sim` with seq = tick;
 - a query from a graph member stamped with tick t is answered once tick t has run; other
   queries at once. Replies are bincode with the schema in the encoding.
 

@@ -1,10 +1,11 @@
 """The bridge's node logic, transport-free: the headless `SimNode` (`node.rs`) over the
 pybullet world. It applies actuation's commands of tick k-1 at tick k, publishes odometry
 every tick, a camera frame by the render rule (after 0.25 m or 10° of motion, or when
-something was opened), container views when an inspection shows something new, and the
-task request at tick 0; it serves `sim/control` and `sim/ground_truth` and freezes the
-ground truth when a terminal task status arrives. `on_tick` returns `(key, schema, body)`
-outputs in publication order; the zenoh shell (`node.py`) stamps and sends them.
+something was opened) followed by its ground-truth detections (`detections.py`),
+container views when an inspection shows something new, and the task request at tick 0;
+it serves `sim/control` and `sim/ground_truth` and freezes the ground truth when a
+terminal task status arrives. `on_tick` returns `(key, schema, body)` outputs in
+publication order; the zenoh shell (`node.py`) stamps and sends them.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import time
 import numpy as np
 
 from . import navgrid
+from .detections import ground_truth_detections
 from .physics import PhysicsWorld
 from .scene import Episode, SceneError, wrap_angle
 from .world import ArticulateError, World
@@ -36,6 +38,7 @@ class Keys:
         self.root = r
         self.odom = f"{r}/sensors/odom"
         self.frame = f"{r}/sensors/head_camera/frame"
+        self.detections = f"{r}/sensors/head_camera/detections"
         self.container_view = f"{r}/sensors/container_view"
         self.task_request = f"{r}/task/request"
         self.cmd_vel = f"{r}/actuation/cmd_vel"
@@ -56,12 +59,13 @@ class Keys:
         return [self.cmd_vel, self.articulate, self.task_status]
 
     def publishes(self):
-        return [self.odom, self.frame, self.container_view, self.task_request]
+        return [self.odom, self.frame, self.detections, self.container_view, self.task_request]
 
     def schema_of(self, key):
         return {
             self.odom: "Odometry",
             self.frame: "CameraFrame",
+            self.detections: "Detections",
             self.container_view: "ContainerView",
             self.task_request: "TaskRequest",
             self.cmd_vel: "CmdVel",
@@ -283,6 +287,10 @@ class SimCore:
                 if e is not None and e[0] == "object":
                     w.seen.add(e[1])
             out.append((k.frame, "CameraFrame", frame))
+            # Every frame has its ground truth next to it, in the same tick (so TickDone
+            # counts both keys), as the headless sim publishes it: perception reads
+            # objects from detections whichever the camera.
+            out.append((k.detections, "Detections", ground_truth_detections(frame)))
         if w.is_stopped():
             facing = math.radians(REACH_FACING_DEG)
             for i, o in enumerate(w.scene.objects):

@@ -6,8 +6,8 @@ is `application/bincode;cmar.<Schema>/1` (or `application/json;...`).
 
 Values are plain Python: a struct is a dict, a fixed array or tuple a list/tuple, an
 enum value a `(variant, payload)` pair with payload None for unit variants. Vec<f32> and
-Vec<u32> fields also accept numpy arrays (and decode to numpy arrays), so a camera frame is
-written without a call per pixel.
+Vec<u32> fields (a camera frame's depth and segmentation, a detection mask) also accept
+numpy arrays (and decode to numpy arrays), so an image is written without a call per pixel.
 """
 
 from __future__ import annotations
@@ -60,6 +60,15 @@ INTRINSICS = struct_(
     ("width", "u32"), ("height", "u32"), ("fx", "f64"), ("fy", "f64"), ("cx", "f64"), ("cy", "f64")
 )
 INSTANCE_LABEL = struct_(("instance", "u32"), ("category", "str"), ("openable", "bool"), ("open", "bool"))
+DETECTION = struct_(
+    ("id", "u32"),
+    ("instance", opt("u32")),
+    ("category", "str"),
+    ("score", "f32"),
+    ("bbox", arr("u32", 4)),
+    ("openable", "bool"),
+    ("open", "bool"),
+)
 RELATION = enum(("Inside", None), ("OnTop", None))
 ARTICULATE_ACTION = enum(("Open", None), ("Close", None))
 
@@ -73,6 +82,16 @@ SCHEMAS: dict[str, Any] = {
         ("depth", vec("f32")),
         ("segmentation", vec("u32")),
         ("labels", vec(INSTANCE_LABEL)),
+    ),
+    "Detections": struct_(
+        ("seq", "u64"),
+        ("stamp", "f64"),
+        ("width", "u32"),
+        ("height", "u32"),
+        ("detector", "str"),
+        # `Pixels<u32>` is serialised exactly like a Vec<u32>; empty when boxes only.
+        ("mask", vec("u32")),
+        ("detections", vec(DETECTION)),
     ),
     "Odometry": struct_(("stamp", "f64"), ("pose", POSE2), ("linear", "f64"), ("angular", "f64")),
     "ContainerView": struct_(

@@ -33,8 +33,26 @@ FRAME = {
     ],
 }
 
+# The ground truth of FRAME as the simulators publish it, with the second detection as a
+# model would give it (no instance, a score below 1).
+DETECTIONS = {
+    "seq": 5,
+    "stamp": 1.5,
+    "width": 4,
+    "height": 3,
+    "detector": "ground-truth",
+    "mask": np.array([0, 1, 0, 3] * 3, dtype=np.uint32),
+    "detections": [
+        {"id": 1, "instance": 1, "category": "fridge", "score": 1.0, "bbox": [1, 0, 2, 3],
+         "openable": True, "open": False},
+        {"id": 3, "instance": None, "category": "mug", "score": 0.75, "bbox": [3, 0, 4, 3],
+         "openable": False, "open": False},
+    ],
+}
+
 CASES = [
     ("camera_frame", "CameraFrame", 15, 5, "sim", FRAME),
+    ("detections", "Detections", 15, 5, "sim", DETECTIONS),
     (
         "odometry",
         "Odometry",

@@ -1,0 +1,391 @@
+"""An example detector node: it subscribes to a robot's head-camera frames
+(`cmar/<robot>/sensors/head_camera/frame`, `cmar.CameraFrame`) and publishes what a
+detector finds in each on `cmar/<robot>/sensors/head_camera/detections`
+(`cmar.Detections`), the key perception reads objects from. It is the place to put an
+open-vocabulary model between a real camera and cmar.
+
+    python examples/detector/detector.py --robot fetch --connect tcp/127.0.0.1:7447
+
+The node owns the zenoh side (subscriptions, the frame queue, stamping, checking and
+publishing); a backend owns the looking. A backend is a `Detector`:
+
+    class MyDetector(Detector):
+        name = "my-model-v1"            # the message's `detector`: who detected
+
+        def detect(self, frame):
+            image = rgb_image(frame)        # (height, width, 3) uint8
+            ...
+            return mask, detections
+
+`detect` returns `(mask, detections)`:
+
+- `detections`, a list of dicts, one per object found: `category` (str, in the words the
+  task uses: "mug", "fridge"), `score` (detector confidence in 0..=1), `bbox`
+  (`[u0, v0, u1, v1]` pixels, `u1` and `v1` exclusive, inside the image), and optionally
+  `id` (non-zero, unique in the frame; numbered 1, 2, ... when left out), `instance`
+  (a persistent id, only if the backend tracks objects across frames; leave it out or
+  None and perception associates the detection with a remembered object of the same
+  category by its position), `openable` and `open` (False when left out);
+- `mask`, None for a box-only detector, else `width * height` ids in row-major order
+  (any shape that ravels to that), each pixel the `id` of the detection covering it or 0,
+  which tells perception exactly which pixels (and so which depths) are the object's.
+
+`detect` may raise `SkipFrame` to publish nothing for a frame. Frames arrive faster than
+a model may run: the node keeps only the newest frame waiting, so a slow backend skips
+frames rather than falling behind. Load a backend of your own with
+`--backend package.module:ClassName` (constructed without arguments).
+
+The one built-in backend, `GroundTruthRelay`, is no detector: it returns the ground
+truth a simulator or emulator publishes on `cmar/<robot>/sim/head_camera/detections` for
+the frame of the same seq, labelled `ground-truth (relayed)` so that nobody
+mistakes it for a model. It exercises the node end to end without a model.
+
+This node runs by the wall clock, outside the tick protocol (it announces no
+`TickDone`): the envelope carries the frame's tick, a per-key seq and the source
+`detector`. It declares the liveliness token `cmar/<robot>/alive/detector` once it is
+subscribed, so whoever waits for the token knows no frame is missed from then on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import importlib
+import logging
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+try:
+    from cmar_pybullet import wire
+except ImportError:  # not installed: the codec from this checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "sim_bridge" / "pybullet"))
+    from cmar_pybullet import wire
+
+log = logging.getLogger("cmar.detector")
+
+SOURCE = "detector"
+
+
+class Keys:
+    """The keys the detector uses (`runtime/msgs/src/keys.rs`)."""
+
+    def __init__(self, robot: str):
+        if not robot or not all(c.isalnum() or c in "_-" for c in robot):
+            raise ValueError(f"`{robot}` is not a valid id: use letters, digits, `_` and `-` only")
+        r = f"cmar/{robot}"
+        self.frame = f"{r}/sensors/head_camera/frame"
+        self.detections = f"{r}/sensors/head_camera/detections"
+        # Where a simulator publishes its ground truth when a detector, not the
+        # simulator, owns `sensors/head_camera/detections`.
+        self.sim_detections = f"{r}/sim/head_camera/detections"
+        self.alive = f"{r}/alive/{SOURCE}"
+
+
+# --- the backend interface ---------------------------------------------------------------
+class SkipFrame(Exception):
+    """Raised by `Detector.detect` to publish nothing for this frame."""
+
+
+class Detector:
+    """A detection backend. Subclass it and override `name` and `detect`."""
+
+    #: The `detector` field of the messages: the model's name (and version).
+    name = "unnamed"
+
+    def detect(self, frame: dict):
+        """`(mask or None, [detection dict, ...])` for a `CameraFrame` body (as
+        `cmar_pybullet.wire` decodes it: `rgb` bytes, `depth` and `segmentation` numpy
+        arrays, which are empty when the camera has none). See the module docstring."""
+        raise NotImplementedError
+
+    def inputs(self, keys: Keys) -> dict:
+        """Further keys the backend reads: `{key: (schema, handler(body))}`. Handlers run
+        on zenoh's threads, so they must be thread-safe."""
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+def rgb_image(frame: dict) -> np.ndarray:
+    """The frame's colour image as a `(height, width, 3)` uint8 array (no copy)."""
+    k = frame["intrinsics"]
+    return np.frombuffer(frame["rgb"], dtype=np.uint8).reshape(k["height"], k["width"], 3)
+
+
+def depth_image(frame: dict) -> np.ndarray:
+    """The frame's depth in metres as a `(height, width)` float32 array, 0 where unknown."""
+    k = frame["intrinsics"]
+    return np.asarray(frame["depth"], dtype=np.float32).reshape(k["height"], k["width"])
+
+
+class GroundTruthRelay(Detector):
+    """Relays a simulator's ground truth (`sim/head_camera/detections`) as detections of
+    the frame with the same seq. The ROS emulator (`cmar sim-ros`) numbers its truth with
+    the image's ROS header seq, which the hardware bridge passes through as the frame's
+    seq; the stamps differ (the emulator's are ROS time, the bridge's seconds of its run),
+    so only the seq is compared, and the frame's own seq and stamp go out. Truth arriving
+    before its frame is kept (the last `buffer` of them); a frame arriving first waits up
+    to `wait` seconds for its truth, then is skipped."""
+
+    name = "ground-truth (relayed)"
+
+    def __init__(self, buffer: int = 8, wait: float = 0.5):
+        self.buffer = buffer
+        self.wait = wait
+        self._truth: collections.OrderedDict = collections.OrderedDict()
+        self._cond = threading.Condition()
+
+    def inputs(self, keys: Keys) -> dict:
+        return {keys.sim_detections: ("Detections", self.offer)}
+
+    def offer(self, body: dict) -> None:
+        with self._cond:
+            self._truth.pop(body["seq"], None)
+            self._truth[body["seq"]] = body
+            while len(self._truth) > self.buffer:
+                self._truth.popitem(last=False)
+            self._cond.notify_all()
+
+    def detect(self, frame: dict):
+        seq = frame["seq"]
+        deadline = time.monotonic() + self.wait
+        with self._cond:
+            while True:
+                truth = self._truth.get(seq)
+                if truth is not None:
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise SkipFrame(f"no ground truth for frame {seq} within {self.wait} s")
+                self._cond.wait(left)
+        k = frame["intrinsics"]
+        if (truth["width"], truth["height"]) != (k["width"], k["height"]):
+            raise SkipFrame(
+                f"ground truth of frame {seq} is {truth['width']}x{truth['height']}, "
+                f"the frame {k['width']}x{k['height']}"
+            )
+        mask = truth["mask"] if len(truth["mask"]) else None
+        return mask, [dict(d) for d in truth["detections"]]
+
+
+BACKENDS = {"ground-truth-relay": GroundTruthRelay}
+
+
+def load_backend(spec: str) -> Detector:
+    """A built-in backend by name, or `package.module:ClassName` constructed without
+    arguments."""
+    if spec in BACKENDS:
+        return BACKENDS[spec]()
+    module, _, cls = spec.partition(":")
+    if not module or not cls:
+        raise ValueError(f"backend `{spec}`: one of {sorted(BACKENDS)} or package.module:ClassName")
+    return getattr(importlib.import_module(module), cls)()
+
+
+# --- the message ---------------------------------------------------------------------------
+def _pixel(x) -> int:
+    # A model's float box must be rounded outwards by the backend (floor u0/v0, ceil u1/v1):
+    # truncating here would cut the last row and column off.
+    if int(x) != x:
+        raise ValueError(f"bbox coordinate {x} is not a whole pixel")
+    return int(x)
+
+
+def detections_message(frame: dict, detector: str, mask, detections) -> dict:
+    """The `Detections` body of a backend's answer for `frame`: defaults filled in and
+    checked as the Rust side checks it (`validate.rs`), so a faulty backend is named here
+    rather than its messages dropped by every subscriber. Raises ValueError."""
+    k = frame["intrinsics"]
+    width, height = int(k["width"]), int(k["height"])
+    if mask is None:
+        mask = np.zeros(0, dtype=np.uint32)
+    else:
+        mask = np.asarray(mask).ravel()
+        if mask.size and (mask.min() < 0 or mask.max() > 0xFFFFFFFF):
+            raise ValueError("mask values must be u32 detection ids")
+        mask = mask.astype(np.uint32, copy=False)
+        if mask.size != width * height:
+            raise ValueError(f"mask has {mask.size} pixels, expected {width * height} or none")
+    out, ids = [], set()
+    for n, d in enumerate(detections, start=1):
+        det = {
+            "id": int(d.get("id", n)),
+            "instance": None if d.get("instance") is None else int(d["instance"]),
+            "category": str(d["category"]),
+            "score": float(d["score"]),
+            "bbox": [_pixel(x) for x in d["bbox"]],
+            "openable": bool(d.get("openable", False)),
+            "open": bool(d.get("open", False)),
+        }
+        if det["id"] <= 0 or det["id"] > 0xFFFFFFFF:
+            raise ValueError(f"detection {n}: id {det['id']} is not a non-zero u32")
+        if det["id"] in ids:
+            raise ValueError(f"detection id {det['id']} appears twice")
+        ids.add(det["id"])
+        if not (math.isfinite(det["score"]) and 0.0 <= det["score"] <= 1.0):
+            raise ValueError(f"detection {n}: score {det['score']} is not in 0..=1")
+        if len(det["bbox"]) != 4:
+            raise ValueError(f"detection {n}: bbox {det['bbox']} is not [u0, v0, u1, v1]")
+        u0, v0, u1, v1 = det["bbox"]
+        if not (0 <= u0 < u1 <= width and 0 <= v0 < v1 <= height):
+            raise ValueError(f"detection {n}: bbox {det['bbox']} is empty or outside the {width}x{height} image")
+        out.append(det)
+    return {
+        "seq": frame["seq"],
+        "stamp": frame["stamp"],
+        "width": width,
+        "height": height,
+        "detector": detector,
+        "mask": mask,
+        "detections": out,
+    }
+
+
+# --- the node ------------------------------------------------------------------------------
+class DetectorNode:
+    """The zenoh side over an open session (which the caller owns and closes)."""
+
+    def __init__(self, session: zenoh.Session, robot: str, detector: Detector):
+        self.keys = k = Keys(robot)
+        self.detector = detector
+        self.seq = 0
+        self.published = 0
+        self.skipped = 0
+        # The newest frame only: see the module docstring.
+        self._frames: queue.Queue = queue.Queue(maxsize=1)
+        self._subs = [session.declare_subscriber(k.frame, self._on_frame)]
+        for key, (schema, handler) in detector.inputs(k).items():
+            self._subs.append(session.declare_subscriber(key, self._decoding(key, schema, handler)))
+        self._pub = session.declare_publisher(k.detections, congestion_control=zenoh.CongestionControl.BLOCK)
+        # Declared last: once peers see the token, every subscription above is in place.
+        self._token = session.liveliness().declare_token(k.alive)
+        log.info("detector %r up on %s", detector.name, k.frame)
+
+    @staticmethod
+    def _decode(key, sample, schema):
+        try:
+            return wire.decode(str(sample.encoding), sample.payload.to_bytes(), expected=schema)
+        except wire.WireError as e:
+            log.warning("dropping payload on %s: %s", key, e)
+            return None
+
+    def _decoding(self, key, schema, handler):
+        def on_sample(sample):
+            msg = self._decode(key, sample, schema)
+            if msg is not None:
+                handler(msg["body"])
+
+        return on_sample
+
+    def _on_frame(self, sample):
+        # On a zenoh thread: decode and hand over, replacing a frame not yet taken.
+        msg = self._decode(self.keys.frame, sample, "CameraFrame")
+        if msg is None:
+            return
+        while True:
+            try:
+                self._frames.put_nowait(msg)
+                return
+            except queue.Full:
+                try:
+                    self._frames.get_nowait()
+                    self.skipped += 1
+                except queue.Empty:
+                    pass
+
+    def step(self, timeout: float) -> bool:
+        """Detects in the newest waiting frame (waiting up to `timeout` seconds for one) and
+        publishes the result; returns whether a message was published."""
+        try:
+            msg = self._frames.get(timeout=timeout)
+        except queue.Empty:
+            return False
+        frame = msg["body"]
+        try:
+            mask, detections = self.detector.detect(frame)
+            body = detections_message(frame, self.detector.name, mask, detections)
+        except SkipFrame as e:
+            log.info("frame %d skipped: %s", frame["seq"], e)
+            self.skipped += 1
+            return False
+        except Exception as e:  # a faulty backend or frame costs that frame, not the node
+            log.warning("frame %d: %s: %s", frame["seq"], type(e).__name__, e)
+            self.skipped += 1
+            return False
+        enc, data = wire.encode("Detections", msg["tick"], self.seq, SOURCE, body)
+        self._pub.put(data, encoding=enc)
+        self.seq += 1
+        self.published += 1
+        return True
+
+    def run(self, stop) -> None:
+        """Runs until `stop()` is true."""
+        while not stop():
+            self.step(0.05)
+
+    def close(self) -> None:
+        for d in [self._token, self._pub, *self._subs]:
+            try:
+                d.undeclare()
+            except zenoh.ZError:
+                pass
+        self.detector.close()
+
+
+def zenoh_config(connect: str | None, config_file: Path | None) -> zenoh.Config:
+    """A client of the router at `connect` (as every robot node is: see
+    `config/zenoh/robot-peer.json5`), or the given config file."""
+    if config_file is not None:
+        config = zenoh.Config.from_file(str(config_file))
+    else:
+        config = zenoh.Config()
+        config.insert_json5("mode", '"client"')
+        config.insert_json5("scouting/multicast/enabled", "false")
+    if connect:
+        config.insert_json5("connect/endpoints", f'["{connect}"]')
+    return config
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", required=True, help="the robot id: keys are under cmar/<robot>/")
+    ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the router's endpoint")
+    ap.add_argument("--zenoh-config", type=Path, help="a zenoh config file instead of a plain client")
+    ap.add_argument("--backend", default="ground-truth-relay",
+                    help=f"one of {sorted(BACKENDS)}, or package.module:ClassName")
+    ap.add_argument("--log", default="info")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log.upper(), stream=sys.stderr, format="%(name)s %(levelname)s %(message)s")
+    try:
+        Keys(args.robot)
+        detector = load_backend(args.backend)
+        config = zenoh_config(args.connect, args.zenoh_config)
+        session = zenoh.open(config)
+    except (ValueError, ImportError, AttributeError, zenoh.ZError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    stopping = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
+    node = DetectorNode(session, args.robot, detector)
+    try:
+        node.run(lambda: bool(stopping))
+    finally:
+        node.close()
+        session.close()
+        print(f"detector: {node.published} messages published, {node.skipped} frames skipped", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+//! The emulator episode end to end through a real roscore: `cmar sim-ros`'s emulator
+//! behind the Fetch's ROS 1 topics, the example Python detector relaying its ground
+//! truth, and the hardware bridge with the robot nodes searching by the wall clock. The
+//! episode must agree with the same episode in the headless sim under lockstep as the
+//! pybullet bridge's do: the same success, OI within 1 and DT within 30 %.
+//!
+//! Without `roscore` or the venv's Python this prints why and passes, except under
+//! `CI=true`, where both must be there (`scripts/setup.sh` installs them).
+
+mod common;
+
+use std::path::PathBuf;
+
+use cmar_harness::episode::run_lockstep;
+use cmar_harness::sim_ros::{run_episode, RosEpisodeOptions};
+use cmar_harness::NetArgs;
+use cmar_node::Params;
+use cmar_sim::{Episode, Scene};
+
+const OI_TOLERANCE: u32 = 1;
+const DT_TOLERANCE: f64 = 0.30;
+
+fn python() -> Option<PathBuf> {
+    let venv =
+        std::env::var_os("CMAR_VENV").map_or_else(|| common::repo().join(".venv"), PathBuf::from);
+    let python = venv.join("bin/python");
+    let ci = std::env::var("CI").as_deref() == Ok("true");
+    if !cmar_fetch_ros1::rosmaster::available() {
+        assert!(
+            !ci,
+            "CI=true but roscore is not installed: scripts/setup.sh installs ros-core as root"
+        );
+        eprintln!("SKIPPED: roscore is not on the PATH (apt-get install ros-core)");
+        return None;
+    }
+    if !python.is_file() {
+        assert!(
+            !ci,
+            "CI=true but {} is missing: scripts/setup.sh makes the venv",
+            python.display()
+        );
+        eprintln!(
+            "SKIPPED: {} is missing (run scripts/setup.sh)",
+            python.display()
+        );
+        return None;
+    }
+    Some(python)
+}
+
+#[test]
+fn an_episode_through_roscore_and_the_emulator_agrees_with_the_headless_sim() {
+    let Some(python) = python() else { return };
+    let _serial = common::serial();
+    std::env::set_current_dir(common::repo()).expect("the repo root");
+    let params = Params::load(std::path::Path::new("config/cmar.toml")).expect("params");
+    let scene =
+        Scene::load(std::path::Path::new("config/scenes/fixture_house.json")).expect("scene");
+    let (target, seed) = ("remote", 3);
+    let episode = Episode::ios(scene, target, seed, &params.fetch).expect("episode");
+    let (headless, _) = run_lockstep(&params, &episode, "greedy", None, false).expect("headless");
+    let net = NetArgs {
+        params: "config/cmar.toml".into(),
+        zenoh_dir: "config/zenoh".into(),
+        endpoint: None,
+    };
+    let options = RosEpisodeOptions {
+        planner: "greedy".into(),
+        python,
+        camera_every_tick: false,
+        timeout_s: 300.0,
+    };
+    let ros = run_episode(episode, &params, &net, &options).expect("the episode through ROS");
+    eprintln!(
+        "{target}/{seed}\n  headless {}\n  ROS      {}",
+        headless.line(),
+        ros.line()
+    );
+    assert_eq!(ros.shortest_path, headless.shortest_path);
+    assert_eq!(ros.success, headless.success, "{ros:?}");
+    assert!(ros.success, "the remote is found: {ros:?}");
+    assert!(
+        ros.oi.abs_diff(headless.oi) <= OI_TOLERANCE,
+        "OI {} vs {}",
+        ros.oi,
+        headless.oi
+    );
+    let dt = (ros.dt - headless.dt).abs() / headless.dt;
+    assert!(
+        dt <= DT_TOLERANCE,
+        "DT {:.2} m vs {:.2} m",
+        ros.dt,
+        headless.dt
+    );
+}
