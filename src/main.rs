@@ -114,6 +114,13 @@ enum BenchCommand {
     /// The Fetch ROS 1 bridge against a local roscore: camera latency, stop latency,
     /// conversion time per frame.
     Hw(bench_hw::HwBenchArgs),
+    /// Seeded episodes through roscore, the ROS emulator and the hardware bridge, side by
+    /// side with the headless sim.
+    SimRos(cmar_bench::sim_ros::SimRosBenchArgs),
+    /// A stand-in actuation peer for `cmar bench hw`: a constant command at 10 Hz on
+    /// `actuation/cmd_vel` until killed.
+    #[command(hide = true)]
+    Pulse(cmar_bench::stop_trials::PulseArgs),
 }
 
 fn main() -> ExitCode {
@@ -149,6 +156,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
         Command::Bench(BenchCommand::Fuzz(args)) => bench_fuzz::run(&args),
         Command::Bench(BenchCommand::Hw(args)) => bench_hw::run(&args),
+        Command::Bench(BenchCommand::SimRos(args)) => cmar_bench::sim_ros::run(&args),
+        Command::Bench(BenchCommand::Pulse(args)) => cmar_bench::stop_trials::pulse(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,8 +6,12 @@
 //!   finished `CameraFrame` to the node (TCPROS, decoding, pairing, tf and conversion);
 //!   frames published and received, so drops show;
 //! - stop latency: from the last command the graph sent to the zero Twist arriving at the
-//!   robot side's `/cmd_vel` subscriber, over `--trials` trials;
-//! - conversion time per frame on one thread, at 640 x 480 and for the 160 x 120 stream.
+//!   robot side's `/cmd_vel` subscriber, over `--trials` trials; and again with the
+//!   bridge as a zenoh node, its actuation peer killed and its session cut
+//!   (`stop_trials`);
+//! - conversion time per frame on one thread, at 640 x 480 and for the 160 x 120 stream;
+//! - the robot side's CPU per frame on one core: bridge, perception and mapping on a
+//!   house's tour at both sizes (`robot_cpu`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -40,6 +44,12 @@ pub struct HwBenchArgs {
     /// Also write the report to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The house whose evaluation tour the robot-side CPU figures render.
+    #[arg(long, default_value = "config/scenes/fixture_house.json")]
+    pub scene: PathBuf,
+    /// Algorithm parameters (TOML) of perception and mapping.
+    #[arg(long, default_value = "config/cmar.toml")]
+    pub params: PathBuf,
 }
 
 const W: u32 = 640;
@@ -348,8 +358,12 @@ pub fn run(args: &HwBenchArgs) -> Result<()> {
         stops.push(zero.duration_since(last_sent).as_secs_f64());
         std::thread::sleep(Duration::from_millis(200));
     }
-    robot.stop.store(true, Ordering::SeqCst);
     shell.stop();
+    // The same through zenoh: the actuation peer killed, the session cut.
+    let mut zenoh_config = FetchRos1Config::default();
+    zenoh_config.ros.master = core.uri().to_string();
+    let peers = crate::stop_trials::run(&zenoh_config, &robot.twists, args.trials)?;
+    robot.stop.store(true, Ordering::SeqCst);
     let failed = robot.failed.load(Ordering::Relaxed);
     if failed > 0 {
         bail!(
@@ -380,17 +394,31 @@ pub fn run(args: &HwBenchArgs) -> Result<()> {
     let full = per_frame(&depth)?;
     let down = per_frame(&small)?;
 
+    // The robot side's CPU per frame on one core, on a house's tour.
+    let params = cmar_node::Params::load(&args.params)?;
+    let mut cpu = String::new();
+    for (w, h) in [(640, 480), (160, 120)] {
+        let scene = cmar_sim::Scene::load(&args.scene)?;
+        let figures = crate::robot_cpu::measure(&params, scene, w, h)?;
+        cpu.push_str(&format!("robot side on one core, {}\n", figures.line()));
+    }
+
     let report = format!(
         "cmar bench hw: the Fetch ROS 1 bridge against a local roscore ({})\n\
          camera 640 x 480 RGB-D at 15 Hz for {:.0} s: {published} pairs published, {received} frames received\n\
          dropped by the bridge in that window: {unpaired} images unpaired, {bad} messages refused; before its first frame (connection set-up): {warm_unpaired} unpaired, {warm_bad} refused\n\
          camera latency (publish -> CameraFrame in the bridge): {}\n\
          stop latency (last command -> zero Twist at /cmd_vel): {}\n\
-         conversion per frame, one thread: {:.2} ms at 640 x 480, {:.2} ms for the 160 x 120 stream\n",
+         stop latency, the bridge a zenoh node, its actuation peer killed (SIGKILL): {}\n\
+         stop latency, the bridge a zenoh node, its session cut (the router closed): {}\n\
+         conversion per frame, one thread: {:.2} ms at 640 x 480, {:.2} ms for the 160 x 120 stream\n\
+         {cpu}",
         core.uri(),
         args.seconds,
         summary(latencies),
         summary(stops),
+        summary(peers.killed),
+        summary(peers.cut),
         1e3 * full,
         1e3 * down,
     );

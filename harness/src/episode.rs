@@ -143,6 +143,8 @@ pub fn outcome(status: &TaskStatus, gt: &GroundTruth, wall_s: f64) -> Outcome {
 /// What a lockstep run leaves for rendering.
 pub struct Trace {
     pub trajectory: Vec<Pose2>,
+    /// The planner's decisions in order, `step: action`.
+    pub decisions: Vec<String>,
     pub bev: Option<Arc<cmar_msgs::BevMap>>,
     pub opened: Vec<String>,
 }
@@ -194,6 +196,7 @@ pub fn run_lockstep(
     let status_tap = bus.tap(&keys.task_status());
     let odom_tap = bus.tap(&keys.odom());
     let bev_tap = bus.tap(&keys.bev());
+    let plan_tap = bus.tap(&keys.plan());
     let log_taps = if verbose {
         vec![
             bus.tap(&keys.plan()),
@@ -208,6 +211,7 @@ pub fn run_lockstep(
     let mut status = None;
     let mut trace = Trace {
         trajectory: Vec::new(),
+        decisions: Vec::new(),
         bev: None,
         opened: Vec::new(),
     };
@@ -221,6 +225,11 @@ pub fn run_lockstep(
         for input in bus.drain_tap(odom_tap) {
             if let Msg::Odometry(o) = input.stamped.msg {
                 trace.trajectory.push(o.pose);
+            }
+        }
+        for input in bus.drain_tap(plan_tap) {
+            if let Msg::PlanDecision(d) = &input.stamped.msg {
+                trace.decisions.push(decision_line(d));
             }
         }
         for &tap in &log_taps {
@@ -255,6 +264,11 @@ pub fn run_lockstep(
         outcome(&status, &gt, started.elapsed().as_secs_f64()),
         trace,
     ))
+}
+
+/// A decision as the episode traces list it.
+pub fn decision_line(d: &cmar_msgs::PlanDecision) -> String {
+    format!("{}: {}", d.step, d.action)
 }
 
 /// Runs an episode over zenoh: an in-process router, every node in its own session, and

@@ -701,7 +701,7 @@ pub fn run_episode(
     params: &Params,
     net: &crate::net::NetArgs,
     options: &RosEpisodeOptions,
-) -> Result<crate::episode::Outcome> {
+) -> Result<(crate::episode::Outcome, Vec<String>)> {
     let started = Instant::now();
     let core = cmar_fetch_ros1::rosmaster::RosCore::start()?;
     let mut config = FetchRos1Config::load(std::path::Path::new("config/robots/fetch-ros1.toml"))?;
@@ -713,6 +713,10 @@ pub fn run_episode(
     let target = episode.target.clone();
     let mut emulator = Emulator::start(episode, params, &config, &net, options.camera_every_tick)?;
     let mut detector = Detector::spawn(&options.python, &params.robot.id, &endpoint)?;
+    // The planner's decisions, for comparing runs step by step.
+    let keys = Keys::new(&params.robot.id)?;
+    let watcher = Observer::open(crate::net::edge_config(&net)?, keys.clone(), "watcher")?;
+    let (_plans_sub, plans) = watcher.subscribe(&keys.plan())?;
     let stop: Arc<AtomicBool> = Arc::default();
     let status = crate::hardware::search_on_ros(
         &net,
@@ -731,10 +735,16 @@ pub fn run_episode(
     detector.stop()?;
     let status = status?;
     let gt = gt.ok_or_else(|| anyhow!("the emulator ran no tick"))?;
-    Ok(crate::episode::outcome(
-        &status,
-        &gt,
-        started.elapsed().as_secs_f64(),
+    let decisions = plans
+        .try_iter()
+        .filter_map(|i| match &i.stamped.msg {
+            Msg::PlanDecision(d) => Some(crate::episode::decision_line(d)),
+            _ => None,
+        })
+        .collect();
+    Ok((
+        crate::episode::outcome(&status, &gt, started.elapsed().as_secs_f64()),
+        decisions,
     ))
 }
 
