@@ -48,7 +48,7 @@ fn python() -> Option<PathBuf> {
 }
 
 #[test]
-fn an_episode_through_roscore_and_the_emulator_agrees_with_the_headless_sim() {
+fn an_episode_through_roscore_and_the_emulator_finds_the_target_as_the_headless_sim_does() {
     let Some(python) = python() else { return };
     let _serial = common::serial();
     std::env::set_current_dir(common::repo()).expect("the repo root");
