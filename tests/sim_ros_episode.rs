@@ -20,9 +20,8 @@ use cmar_node::Params;
 use cmar_sim::{Episode, Scene};
 
 fn python() -> Option<PathBuf> {
-    let venv =
-        std::env::var_os("CMAR_VENV").map_or_else(|| common::repo().join(".venv"), PathBuf::from);
-    let python = venv.join("bin/python");
+    // An absolute `$CMAR_VENV` stays as it is; the default is under the repo root.
+    let python = common::repo().join(cmar_harness::pybullet::venv_python());
     let ci = std::env::var("CI").as_deref() == Ok("true");
     if !cmar_fetch_ros1::rosmaster::available() {
         assert!(

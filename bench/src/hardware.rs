@@ -23,7 +23,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use cmar_fetch_ros1::ros::{geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs};
 use cmar_fetch_ros1::rosmaster::RosCore;
 use cmar_fetch_ros1::shell::Counters;
-use cmar_fetch_ros1::shell::ToRos;
+use cmar_fetch_ros1::shell::{advertise, subscribe, ToRos};
 use cmar_fetch_ros1::{convert, FetchRos1Config, Shell};
 use cmar_msgs::{Msg, Pose3};
 use roslibrust::ros1::NodeHandle;
@@ -109,13 +109,7 @@ fn camera_info() -> sensor_msgs::CameraInfo {
 }
 
 fn stamp_now() -> roslibrust::codegen::integral_types::Time {
-    let d = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    roslibrust::codegen::integral_types::Time {
-        secs: d.as_secs() as i32,
-        nsecs: d.subsec_nanos() as i32,
-    }
+    convert::ros_time(convert::unix_now())
 }
 
 fn count_failure<E>(result: Result<(), E>, failed: &AtomicU64) {
@@ -158,34 +152,19 @@ fn start_robot(runtime: &tokio::runtime::Runtime, master: &str) -> Result<FakeRo
     );
     runtime
         .block_on(async {
-            let rgb = nh
-                .advertise::<sensor_msgs::Image>("/head_camera/rgb/image_raw", 2, false)
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
-            let depth = nh
-                .advertise::<sensor_msgs::Image>(
-                    "/head_camera/depth_registered/image_raw",
-                    2,
-                    false,
-                )
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
-            let info = nh
-                .advertise::<sensor_msgs::CameraInfo>("/head_camera/rgb/camera_info", 2, false)
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
-            let odom = nh
-                .advertise::<nav_msgs::Odometry>("/odom", 10, false)
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
+            let rgb = advertise::<sensor_msgs::Image>(&nh, "/head_camera/rgb/image_raw", 2).await?;
+            let depth =
+                advertise::<sensor_msgs::Image>(&nh, "/head_camera/depth_registered/image_raw", 2)
+                    .await?;
+            let info = advertise::<sensor_msgs::CameraInfo>(&nh, "/head_camera/rgb/camera_info", 2)
+                .await?;
+            let odom = advertise::<nav_msgs::Odometry>(&nh, "/odom", 10).await?;
+            // Latched, so not the shell's helper.
             let tf_static = nh
                 .advertise::<tf2_msgs::TFMessage>("/tf_static", 1, true)
                 .await
-                .map_err(|e| anyhow!("{e}"))?;
-            let mut cmd = nh
-                .subscribe::<geometry_msgs::Twist>("/cmd_vel", 100)
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(|e| anyhow!("advertising /tf_static: {e}"))?;
+            let mut cmd = subscribe::<geometry_msgs::Twist>(&nh, "/cmd_vel", 100).await?;
             let mut optical = geometry_msgs::TransformStamped {
                 child_frame_id: "head_camera_rgb_optical_frame".into(),
                 ..Default::default()

@@ -101,11 +101,10 @@ pub fn divergence(headless: &[String], ros: &[String]) -> String {
 
 pub fn run(args: &SimRosBenchArgs) -> Result<()> {
     let params = cmar_harness::net::load_params(&args.net.params)?;
-    let python = args.python.clone().unwrap_or_else(|| {
-        std::env::var_os("CMAR_VENV")
-            .map_or_else(|| PathBuf::from(".venv"), PathBuf::from)
-            .join("bin/python")
-    });
+    let python = args
+        .python
+        .clone()
+        .unwrap_or_else(cmar_harness::pybullet::venv_python);
     if !python.is_file() {
         bail!(
             "{} is missing: run scripts/setup.sh or pass --python",

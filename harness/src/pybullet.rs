@@ -84,12 +84,16 @@ impl Drop for BridgeProcess {
 }
 
 fn python(args: &BridgeArgs) -> PathBuf {
-    args.python.clone().unwrap_or_else(|| {
-        std::env::var_os("CMAR_VENV")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(".venv"))
-            .join("bin/python")
-    })
+    args.python.clone().unwrap_or_else(venv_python)
+}
+
+/// The Python of the venv `scripts/setup.sh` makes: `$CMAR_VENV/bin/python`, else
+/// `.venv/bin/python` (relative to the repo root the commands run from).
+pub fn venv_python() -> PathBuf {
+    std::env::var_os("CMAR_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(".venv"))
+        .join("bin/python")
 }
 
 /// The bridge's neighbours in `graph`: who feeds it, whom it feeds, every member.

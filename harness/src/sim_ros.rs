@@ -29,9 +29,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
+use cmar_fetch_ros1::convert::{ros_time, unix_now};
 use cmar_fetch_ros1::ros::{
     actionlib_msgs, cmar_msgs as ros_cmar, geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs,
 };
@@ -45,7 +46,6 @@ use cmar_node::{Lockstep, Node, Params};
 use cmar_runtime::Observer;
 use cmar_sim::camera::Camera;
 use cmar_sim::{Episode, SimNode};
-use roslibrust::codegen::integral_types::Time;
 use roslibrust::ros1::{NodeHandle, Publisher};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -85,12 +85,8 @@ pub struct SimRosArgs {
     pub net: crate::net::NetArgs,
 }
 
-/// What the emulator's ROS side hands the simulation loop.
-#[derive(Default)]
-struct FromRos {
-    /// The latest `/cmd_vel` and when it came.
-    cmd: Option<(Instant, CmdVel)>,
-}
+/// The latest `/cmd_vel` and when it came, from the ROS side to the simulation loop.
+type LatestCmd = Arc<Mutex<Option<(Instant, CmdVel)>>>;
 
 /// An open goal: the actionlib id and the container.
 struct OpenGoal {
@@ -148,9 +144,15 @@ impl Emulator {
         let node = runtime
             .block_on(NodeHandle::new(&master, "fetch_emulator"))
             .map_err(|e| anyhow!("joining the ROS master at {master}: {e}"))?;
-        let from_ros: Arc<Mutex<FromRos>> = Arc::default();
+        let latest_cmd: LatestCmd = Arc::default();
         let (goal_tx, goal_rx) = channel();
-        let out = runtime.block_on(ros_side(&node, config, &camera, from_ros.clone(), goal_tx))?;
+        let out = runtime.block_on(ros_side(
+            &node,
+            config,
+            &camera,
+            latest_cmd.clone(),
+            goal_tx,
+        ))?;
         let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "sim")?;
         let ground_truth: Arc<Mutex<Option<GroundTruth>>> = Arc::default();
         let queryable = serve_ground_truth(&observer, &keys, ground_truth.clone())?;
@@ -163,7 +165,7 @@ impl Emulator {
             dt: params.sim.dt,
             out,
             handle,
-            from_ros,
+            latest_cmd,
             goals: goal_rx,
             observer,
             _queryable: queryable,
@@ -230,19 +232,6 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn ros_time(unix_s: f64) -> Time {
-    Time {
-        secs: unix_s.floor() as i32,
-        nsecs: ((unix_s - unix_s.floor()) * 1e9) as i32,
-    }
-}
-
-fn unix_now() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 fn header(frame: &str, stamp: f64, seq: u32) -> std_msgs::Header {
     std_msgs::Header {
         seq,
@@ -283,12 +272,12 @@ fn base_pose(p: Pose2) -> Pose3 {
     }
 }
 
-/// Advertises and subscribes everything; the subscribers feed `from_ros` and `goals`.
+/// Advertises and subscribes everything; the subscribers feed `latest_cmd` and `goals`.
 async fn ros_side(
     nh: &NodeHandle,
     config: &FetchRos1Config,
     camera: &Camera,
-    from_ros: Arc<Mutex<FromRos>>,
+    latest_cmd: LatestCmd,
     goals: Sender<OpenGoal>,
 ) -> Result<RosOut> {
     let c = config;
@@ -325,7 +314,7 @@ async fn ros_side(
         while let Some(got) = cmd.next().await {
             match got {
                 Ok(t) => {
-                    lock(&from_ros).cmd = Some((
+                    *lock(&latest_cmd) = Some((
                         Instant::now(),
                         CmdVel {
                             linear: t.linear.x,
@@ -414,7 +403,7 @@ struct Loop {
     dt: f64,
     out: RosOut,
     handle: tokio::runtime::Handle,
-    from_ros: Arc<Mutex<FromRos>>,
+    latest_cmd: LatestCmd,
     goals: Receiver<OpenGoal>,
     observer: Observer,
     _queryable: zenoh::query::Queryable<()>,
@@ -446,7 +435,7 @@ impl Loop {
             // real camera's arrives.
             self.publish_image()?;
 
-            let cmd = match lock(&self.from_ros).cmd {
+            let cmd = match *lock(&self.latest_cmd) {
                 Some((at, c)) if at.elapsed().as_secs_f64() <= COMMAND_TIMEOUT_S => c,
                 _ => CmdVel::default(),
             };
@@ -518,8 +507,10 @@ impl Loop {
                 self.observer
                     .put(&k.container_view(), Msg::ContainerView(v))?;
             }
-            if let Ok(Msg::GroundTruth(gt)) = self.bus.query(&k.ground_truth(), None) {
-                *lock(&self.ground_truth) = Some(gt);
+            match self.bus.query(&k.ground_truth(), None) {
+                Ok(Msg::GroundTruth(gt)) => *lock(&self.ground_truth) = Some(gt),
+                Ok(other) => bail!("the simulator's ground truth came as {}", other.schema()),
+                Err(e) => bail!("the simulator's ground truth: {e}"),
             }
             let wait = next.saturating_duration_since(Instant::now());
             if wait.is_zero() {

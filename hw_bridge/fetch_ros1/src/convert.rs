@@ -15,6 +15,22 @@ pub fn stamp(h: &std_msgs::Header) -> f64 {
     h.stamp.secs as f64 + h.stamp.nsecs as f64 * 1e-9
 }
 
+/// Unix seconds as a ROS stamp (the inverse of [`stamp`]).
+pub fn ros_time(unix_s: f64) -> roslibrust::codegen::integral_types::Time {
+    let secs = unix_s.floor();
+    roslibrust::codegen::integral_types::Time {
+        secs: secs as i32,
+        nsecs: ((unix_s - secs) * 1e9) as i32,
+    }
+}
+
+/// The wall clock in unix seconds, what ROS stamps count.
+pub fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
 /// The fields of an image message, borrowed.
 pub fn raw(img: &sensor_msgs::Image) -> RawImage<'_> {
     RawImage {

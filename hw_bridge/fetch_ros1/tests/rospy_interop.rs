@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use cmar_fetch_ros1::rosmaster::{self, RosCore};
 use cmar_fetch_ros1::shell::ToRos;
@@ -68,12 +68,7 @@ fn fake_fetch(
     (Killed(child), rx)
 }
 
-fn unix_now() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap()
-        .as_secs_f64()
-}
+use cmar_fetch_ros1::convert::unix_now;
 
 /// Twists received by rospy: (unix time, linear, angular).
 fn twists(lines: &mpsc::Receiver<String>) -> Vec<(f64, f64, f64)> {
