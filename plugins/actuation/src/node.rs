@@ -1,12 +1,15 @@
 //! `ActuationNode`: executes one goal at a time (navigate, reach, open, turn, stop) by
-//! path queries, the pure controller and articulation requests. It reports every goal
-//! state change and publishes a velocity every tick; it never decides what to do next.
+//! path queries, the pure controller, articulation requests and head targets. It reports
+//! every goal state change and publishes a velocity every tick; it never decides what to
+//! do next. With `[inspection] look_up_deg` set, a goal that leaves the robot at a place
+//! ends with a look up and back (the same for every method), timed by the joint states.
 
 use std::collections::BTreeMap;
 
 use cmar_msgs::{
     Aabb3, ActuationGoal, ActuationStatus, Articulate, ArticulateAction, CmdVel, GoalKind,
-    GoalState, Keys, Msg, ObjectObservations, PathGoal, PathRequest, Pose2,
+    GoalState, HeadCommand, JointState, Keys, Msg, ObjectObservations, PathGoal, PathRequest,
+    Pose2,
 };
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use tracing::{debug, warn};
@@ -96,7 +99,17 @@ enum Job {
         sent: u64,
         confirmed: bool,
     },
+    /// The end of a goal that succeeded at a place: the head looks up (`back` false),
+    /// then comes back to rest (`back` true). `since` is when this phase's target was sent.
+    Look {
+        target: HeadCommand,
+        back: bool,
+        since: u64,
+    },
 }
+
+/// A joint is at its target within this (radians, metres).
+const JOINT_TOLERANCE: f64 = 1e-3;
 
 #[derive(Debug, Clone)]
 struct Active {
@@ -123,6 +136,13 @@ pub struct ActuationNode {
     objects: BTreeMap<u32, Known>,
     incoming: Option<ActuationGoal>,
     active: Option<Active>,
+    /// The head at rest, and where it looks up to; `None`: no look.
+    rest: HeadCommand,
+    look_up: Option<HeadCommand>,
+    look_timeout: f64,
+    /// The last head target sent, and the joints as last measured.
+    head_target: HeadCommand,
+    joints: Option<JointState>,
 }
 
 /// Distance in the floor plane from `p` to the footprint of `b`.
@@ -160,7 +180,64 @@ impl ActuationNode {
             objects: BTreeMap::new(),
             incoming: None,
             active: None,
+            rest: params.camera.rest_head(),
+            look_up: (params.inspection.look_up_deg > 0.0).then(|| {
+                HeadCommand {
+                    tilt: -params.inspection.look_up_deg.to_radians(),
+                    ..params.camera.rest_head()
+                }
+                .clamped()
+            }),
+            look_timeout: params.inspection.look_timeout_s,
+            head_target: params.camera.rest_head(),
+            joints: None,
         }
+    }
+
+    fn point_head(&mut self, target: HeadCommand, ctx: &mut Ctx<'_>) {
+        self.head_target = target;
+        ctx.publish(self.keys.head(), Msg::HeadCommand(target));
+    }
+
+    fn head_at(&self, target: &HeadCommand) -> bool {
+        self.joints.is_some_and(|j| {
+            (j.pan - target.pan).abs() <= JOINT_TOLERANCE
+                && (j.tilt - target.tilt).abs() <= JOINT_TOLERANCE
+                && (j.torso - target.torso).abs() <= JOINT_TOLERANCE
+        })
+    }
+
+    /// One tick of a look: the next phase once the head is at its target (or the
+    /// timeout passed), the goal's success once it is back.
+    fn supervise_look(
+        &mut self,
+        target: HeadCommand,
+        back: bool,
+        since: u64,
+        tick: u64,
+        ctx: &mut Ctx<'_>,
+    ) -> Option<Job> {
+        let timed_out = tick.saturating_sub(since) >= self.ticks(self.look_timeout);
+        if !(self.head_at(&target) || timed_out) {
+            return Some(Job::Look {
+                target,
+                back,
+                since,
+            });
+        }
+        if timed_out {
+            warn!(?target, "the head did not reach its target in time");
+        }
+        if back {
+            return None;
+        }
+        let rest = self.rest;
+        self.point_head(rest, ctx);
+        Some(Job::Look {
+            target: rest,
+            back: true,
+            since: tick,
+        })
     }
 
     fn ticks(&self, seconds: f64) -> u64 {
@@ -351,6 +428,35 @@ impl ActuationNode {
                     None
                 }
             }
+            Job::Look {
+                target,
+                back,
+                since,
+            } => {
+                let (target, back, since) = (*target, *back, *since);
+                match self.supervise_look(target, back, since, tick, ctx) {
+                    Some(job) => {
+                        active.job = job;
+                        None
+                    }
+                    None => Some(GoalState::Succeeded),
+                }
+            }
+        };
+        // A goal that succeeded at a place ends with the look, when there is one.
+        let at_place = matches!(active.job, Job::Drive(_) | Job::Face | Job::Open { .. });
+        let end = match (end, self.look_up) {
+            (Some(GoalState::Succeeded), Some(up)) if at_place => {
+                self.control.set_mode(Mode::Idle);
+                self.point_head(up, ctx);
+                active.job = Job::Look {
+                    target: up,
+                    back: false,
+                    since: tick,
+                };
+                None
+            }
+            (end, _) => end,
         };
         if end.is_none() {
             self.active = Some(active);
@@ -446,8 +552,10 @@ impl Node for ActuationNode {
             .subscribe(self.keys.goal())
             .subscribe(self.keys.odom())
             .subscribe(self.keys.objects())
+            .subscribe(self.keys.joints())
             .publish(self.keys.cmd_vel())
             .publish(self.keys.articulate())
+            .publish(self.keys.head())
             .publish(self.keys.actuation_status())
             .query(self.keys.path())
     }
@@ -465,6 +573,7 @@ impl Node for ActuationNode {
                 self.pose = Some(odom.pose);
             }
             Msg::ObjectObservations(obs) if input.key == self.keys.objects() => self.observe(obs),
+            Msg::JointState(j) if input.key == self.keys.joints() => self.joints = Some(*j),
             other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
@@ -485,6 +594,11 @@ impl Node for ActuationNode {
                     ctx.publish(self.keys.actuation_status(), msg);
                 }
                 debug!(goal = goal.id, kind = ?goal.kind, "goal started");
+                // A goal that cut a look short brings the head back first.
+                if self.head_target != self.rest {
+                    let rest = self.rest;
+                    self.point_head(rest, ctx);
+                }
                 let msg = self.status(goal.id, self.odometer, GoalState::Active);
                 ctx.publish(self.keys.actuation_status(), msg);
                 if let Some(end) = self.start(&goal, tick, ctx) {

@@ -178,6 +178,8 @@ pub fn encode(s: &Stamped, format: Format) -> Result<(WireEncoding, Vec<u8>), Co
         Msg::TickDone(b) => enc(s, b, format),
         Msg::Safety(b) => enc(s, b, format),
         Msg::Detections(b) => enc(s, b.as_ref(), format),
+        Msg::HeadCommand(b) => enc(s, b, format),
+        Msg::JointState(b) => enc(s, b, format),
     }?;
     Ok((WireEncoding::new(format, s.msg.schema()), bytes))
 }
@@ -266,6 +268,8 @@ pub fn decode(
         Schema::TickDone => dec(bytes, enc, Msg::TickDone),
         Schema::Safety => dec(bytes, enc, Msg::Safety),
         Schema::Detections => dec(bytes, enc, |b: Detections| Msg::Detections(Arc::new(b))),
+        Schema::HeadCommand => dec(bytes, enc, Msg::HeadCommand),
+        Schema::JointState => dec(bytes, enc, Msg::JointState),
     }
 }
 

@@ -8,6 +8,7 @@
 //! | `sensors/head_camera/detections` | Detections    | detector (sim: bridge) |
 //! | `sensors/odom`               | Odometry          | bridge                 |
 //! | `sensors/container_view`     | ContainerView     | bridge                 |
+//! | `sensors/joints`             | JointState        | bridge                 |
 //! | `perception/objects`         | ObjectObservations| perception             |
 //! | `map/bev`                    | BevMap            | mapping                |
 //! | `map/topology`               | MapTopology       | mapping                |
@@ -17,6 +18,7 @@
 //! | `actuation/goal`             | ActuationGoal     | reasoning              |
 //! | `actuation/cmd_vel`          | CmdVel            | actuation              |
 //! | `actuation/articulate`       | Articulate        | actuation              |
+//! | `actuation/head`             | HeadCommand       | actuation              |
 //! | `actuation/status`           | ActuationStatus   | actuation              |
 //! | `task/request`               | TaskRequest       | operator / supervisor  |
 //! | `task/status`                | TaskStatus        | reasoning              |
@@ -64,10 +66,12 @@ pub enum Schema {
     TickDone,
     Safety,
     Detections,
+    HeadCommand,
+    JointState,
 }
 
 impl Schema {
-    pub const ALL: [Schema; 23] = [
+    pub const ALL: [Schema; 25] = [
         Schema::CameraFrame,
         Schema::Odometry,
         Schema::ContainerView,
@@ -91,6 +95,8 @@ impl Schema {
         Schema::TickDone,
         Schema::Safety,
         Schema::Detections,
+        Schema::HeadCommand,
+        Schema::JointState,
     ];
 
     /// The schema's name on the wire, e.g. `cmar.Odometry`.
@@ -119,6 +125,8 @@ impl Schema {
             Schema::TickDone => "cmar.TickDone",
             Schema::Safety => "cmar.Safety",
             Schema::Detections => "cmar.Detections",
+            Schema::HeadCommand => "cmar.HeadCommand",
+            Schema::JointState => "cmar.JointState",
         }
     }
 
@@ -171,6 +179,7 @@ const TOPICS: &[(&str, Schema)] = &[
     ("sensors/head_camera/detections", Schema::Detections),
     ("sensors/odom", Schema::Odometry),
     ("sensors/container_view", Schema::ContainerView),
+    ("sensors/joints", Schema::JointState),
     ("perception/objects", Schema::ObjectObservations),
     ("map/bev", Schema::BevMap),
     ("map/topology", Schema::MapTopology),
@@ -179,6 +188,7 @@ const TOPICS: &[(&str, Schema)] = &[
     ("actuation/goal", Schema::ActuationGoal),
     ("actuation/cmd_vel", Schema::CmdVel),
     ("actuation/articulate", Schema::Articulate),
+    ("actuation/head", Schema::HeadCommand),
     ("actuation/status", Schema::ActuationStatus),
     ("task/request", Schema::TaskRequest),
     ("task/status", Schema::TaskStatus),
@@ -239,6 +249,14 @@ impl Keys {
     }
     pub fn cmd_vel(&self) -> String {
         self.key("actuation/cmd_vel")
+    }
+    /// Head and torso joint targets.
+    pub fn head(&self) -> String {
+        self.key("actuation/head")
+    }
+    /// Head and torso joint positions as the bridge measures them.
+    pub fn joints(&self) -> String {
+        self.key("sensors/joints")
     }
     pub fn articulate(&self) -> String {
         self.key("actuation/articulate")

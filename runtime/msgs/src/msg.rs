@@ -32,6 +32,8 @@ pub enum Msg {
     TickDone(TickDone),
     Safety(Safety),
     Detections(Arc<Detections>),
+    HeadCommand(HeadCommand),
+    JointState(JointState),
 }
 
 impl Msg {
@@ -60,6 +62,8 @@ impl Msg {
             Msg::TickDone(_) => Schema::TickDone,
             Msg::Safety(_) => Schema::Safety,
             Msg::Detections(_) => Schema::Detections,
+            Msg::HeadCommand(_) => Schema::HeadCommand,
+            Msg::JointState(_) => Schema::JointState,
         }
     }
 }

@@ -246,6 +246,17 @@ pub fn sample(schema: Schema) -> Msg {
         Schema::Blob => Msg::Blob(Blob {
             bytes: vec![1, 2, 3, 4].into(),
         }),
+        Schema::HeadCommand => Msg::HeadCommand(HeadCommand {
+            pan: 0.3,
+            tilt: -0.35,
+            torso: 0.2,
+        }),
+        Schema::JointState => Msg::JointState(JointState {
+            stamp: 12.5,
+            pan: 0.3,
+            tilt: -0.35,
+            torso: 0.2,
+        }),
         Schema::Safety => Msg::Safety(Safety {
             stamp: 12.5,
             stopped: true,
@@ -406,6 +417,33 @@ pub fn broken(schema: Schema) -> Vec<(Msg, &'static str)> {
                 ..GroundTruth::default()
             }),
             "distance_travelled is -inf",
+        )],
+        Schema::HeadCommand => vec![
+            (
+                Msg::HeadCommand(HeadCommand {
+                    pan: 0.0,
+                    tilt: 2.0,
+                    torso: 0.0,
+                }),
+                "tilt 2 outside the joint's range",
+            ),
+            (
+                Msg::HeadCommand(HeadCommand {
+                    pan: nan,
+                    tilt: 0.0,
+                    torso: 0.0,
+                }),
+                "head[0] is NaN",
+            ),
+        ],
+        Schema::JointState => vec![(
+            Msg::JointState(JointState {
+                stamp: 1.0,
+                pan: 0.0,
+                tilt: 0.0,
+                torso: f64::INFINITY,
+            }),
+            "joints[2] is inf",
         )],
         Schema::Safety => vec![(
             Msg::Safety(Safety {

@@ -424,6 +424,44 @@ impl TaskState {
     }
 }
 
+/// The Fetch's head and torso joint ranges (fetch_description URDF, REFERENCE §3).
+pub const HEAD_PAN_LIMIT: f64 = 1.57;
+pub const HEAD_TILT_MIN: f64 = -0.76;
+pub const HEAD_TILT_MAX: f64 = 1.45;
+pub const TORSO_MAX: f64 = 0.386;
+
+/// Head and torso joint targets, in the Fetch's joint conventions: `pan` left positive,
+/// `tilt` down positive (radians), `torso` the lift above its lowest position (metres).
+/// The bridge moves the joints there at their speed limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeadCommand {
+    pub pan: f64,
+    pub tilt: f64,
+    pub torso: f64,
+}
+
+/// Head and torso joint positions as the bridge measures them, same conventions as
+/// [`HeadCommand`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct JointState {
+    /// Seconds of the bridge's clock (sim time in the simulators).
+    pub stamp: f64,
+    pub pan: f64,
+    pub tilt: f64,
+    pub torso: f64,
+}
+
+impl HeadCommand {
+    /// The targets clamped into the joints' ranges.
+    pub fn clamped(self) -> Self {
+        Self {
+            pan: self.pan.clamp(-HEAD_PAN_LIMIT, HEAD_PAN_LIMIT),
+            tilt: self.tilt.clamp(HEAD_TILT_MIN, HEAD_TILT_MAX),
+            torso: self.torso.clamp(0.0, TORSO_MAX),
+        }
+    }
+}
+
 /// A safety state: on `safety/estop` an operator's emergency stop (engaged or released),
 /// on `safety/status` whether the bridge holds the base stopped and why.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -32,6 +32,11 @@ pub fn check(msg: &Msg) -> Result<(), String> {
         Msg::GroundTruth(g) => ground_truth(g),
         Msg::Safety(s) => stamp(s.stamp),
         Msg::Detections(d) => detections(d),
+        Msg::HeadCommand(h) => head_command(h),
+        Msg::JointState(j) => {
+            stamp(j.stamp)?;
+            all_finite("joints", &[j.pan, j.tilt, j.torso])
+        }
         Msg::PlanDecision(_)
         | Msg::SceneGraph(_)
         | Msg::Articulate(_)
@@ -282,6 +287,22 @@ fn cmd_vel(c: &CmdVel) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// Targets outside the joints' ranges are refused: the sender computed them wrong, and
+/// clamping them silently would point the camera somewhere it did not ask for.
+fn head_command(h: &HeadCommand) -> Result<(), String> {
+    all_finite("head", &[h.pan, h.tilt, h.torso])?;
+    let within = |what: &str, v: f64, lo: f64, hi: f64| {
+        if v < lo - 1e-9 || v > hi + 1e-9 {
+            Err(format!("{what} {v} outside the joint's range {lo}..={hi}"))
+        } else {
+            Ok(())
+        }
+    };
+    within("pan", h.pan, -HEAD_PAN_LIMIT, HEAD_PAN_LIMIT)?;
+    within("tilt", h.tilt, HEAD_TILT_MIN, HEAD_TILT_MAX)?;
+    within("torso", h.torso, 0.0, TORSO_MAX)
 }
 
 fn ground_truth(g: &GroundTruth) -> Result<(), String> {

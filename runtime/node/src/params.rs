@@ -25,6 +25,31 @@ pub struct Params {
     pub cmar: CmarParams,
     pub commonsense: CommonsenseParams,
     pub splits: SplitsParams,
+    pub inspection: InspectionParams,
+}
+
+/// `[inspection]`: what actuation does with the head at the end of every goal that
+/// leaves the robot at a place (a navigation, a reach, an open), the same for every
+/// method: it looks up and comes back, so containers above the level camera's view (wall
+/// and bathroom cabinets, shelf tops) get into a frame. The head's speed costs time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InspectionParams {
+    /// Elevation of the optical axis above the horizon while looking up (degrees); 0:
+    /// no look.
+    pub look_up_deg: f64,
+    /// A look that has not reached its target after this long ends anyway (seconds): a
+    /// robot without joint feedback still searches.
+    pub look_timeout_s: f64,
+}
+
+impl Default for InspectionParams {
+    fn default() -> Self {
+        Self {
+            look_up_deg: 0.0,
+            look_timeout_s: 5.0,
+        }
+    }
 }
 
 /// `[splits]`: the benchmark's worlds, fixed so every run uses the same houses.
@@ -96,6 +121,19 @@ pub struct CameraParams {
     pub forward_m: f64,
 }
 
+impl CameraParams {
+    /// The head at rest, as every method's camera sees while driving: pan 0, the mount's
+    /// tilt, the torso down.
+    pub fn rest_head(&self) -> cmar_msgs::HeadCommand {
+        cmar_msgs::HeadCommand {
+            pan: 0.0,
+            tilt: self.tilt_deg.to_radians(),
+            torso: 0.0,
+        }
+        .clamped()
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FetchParams {
@@ -106,6 +144,10 @@ pub struct FetchParams {
     pub accel_angular: f64,
     /// How close the base must get to an object to reach or open it (metres from its box).
     pub reach: f64,
+    /// Head pan and tilt speed limit (rad/s; fetch_description: 1.57).
+    pub head_speed: f64,
+    /// Torso lift speed limit (m/s; fetch_description: 0.1).
+    pub torso_speed: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -296,6 +338,8 @@ impl Default for FetchParams {
             accel_linear: 0.35,
             accel_angular: 0.8,
             reach: 0.8,
+            head_speed: 1.57,
+            torso_speed: 0.1,
         }
     }
 }
@@ -373,6 +417,9 @@ impl Params {
             ("fetch.accel_linear", self.fetch.accel_linear),
             ("fetch.accel_angular", self.fetch.accel_angular),
             ("fetch.reach", self.fetch.reach),
+            ("fetch.head_speed", self.fetch.head_speed),
+            ("fetch.torso_speed", self.fetch.torso_speed),
+            ("inspection.look_timeout_s", self.inspection.look_timeout_s),
             ("map.resolution", self.map.resolution),
             ("cmar.sigma", self.cmar.sigma),
         ];
@@ -380,6 +427,23 @@ impl Params {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{field}: must be a positive number, got {v}"));
             }
+        }
+        let up = self.inspection.look_up_deg;
+        let max_up = -cmar_msgs::HEAD_TILT_MIN.to_degrees();
+        if !(up.is_finite() && (0.0..=max_up).contains(&up)) {
+            return Err(format!(
+                "inspection.look_up_deg: must be 0 (off) up to the head's {max_up:.1}, got {up}"
+            ));
+        }
+        let tilt = self.camera.tilt_deg;
+        let (lo, hi) = (
+            cmar_msgs::HEAD_TILT_MIN.to_degrees(),
+            cmar_msgs::HEAD_TILT_MAX.to_degrees(),
+        );
+        if !(tilt.is_finite() && (lo..=hi).contains(&tilt)) {
+            return Err(format!(
+                "camera.tilt_deg: must be within the head's range {lo:.1}..={hi:.1}, got {tilt}"
+            ));
         }
         let every_s = self.camera.render_every_s;
         if !(every_s.is_finite() && every_s >= 0.0) {
@@ -515,5 +579,32 @@ mod tests {
         assert!(e.to_string().contains("sigmaa"), "{e}");
         let e = Params::from_toml("[map]\nresolution = -1.0\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("map.resolution"), "{e}");
+    }
+
+    #[test]
+    fn head_and_inspection_fields_are_checked_against_the_joints() {
+        let p = Params::from_toml("[inspection]\nlook_up_deg = 20.0\n", "x.toml").unwrap();
+        assert_eq!(p.inspection.look_up_deg, 20.0);
+        for (text, field) in [
+            (
+                "[inspection]\nlook_up_deg = 60.0\n",
+                "inspection.look_up_deg",
+            ),
+            (
+                "[inspection]\nlook_up_deg = -5.0\n",
+                "inspection.look_up_deg",
+            ),
+            (
+                "[inspection]\nlook_timeout_s = 0.0\n",
+                "inspection.look_timeout_s",
+            ),
+            ("[camera]\ntilt_deg = 90.0\n", "camera.tilt_deg"),
+            ("[fetch]\nhead_speed = -1.0\n", "fetch.head_speed"),
+            ("[fetch]\ntorso_speed = 0.0\n", "fetch.torso_speed"),
+            ("[inspection]\nlook_down = 1.0\n", "look_down"),
+        ] {
+            let e = Params::from_toml(text, "x.toml").unwrap_err().to_string();
+            assert!(e.contains(field), "{text:?}: {e}");
+        }
     }
 }

@@ -4,7 +4,7 @@
 //! labels. Closed containers are solid boxes that hide their contents; open ones are
 //! shells without their front face (local +x), so what is inside shows.
 
-use cmar_msgs::{CameraFrame, InstanceLabel, Intrinsics, Pose2, Pose3};
+use cmar_msgs::{CameraFrame, HeadCommand, InstanceLabel, Intrinsics, JointState, Pose2, Pose3};
 use cmar_node::params::CameraParams;
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 
@@ -174,7 +174,7 @@ pub fn category_colour(category: &str) -> [u8; 3] {
 pub struct Camera {
     intrinsics: Intrinsics,
     height: f64,
-    tilt: f64,
+    rest: HeadCommand,
     forward: f64,
     max_depth: f32,
     /// Unit ray directions in the optical frame, row-major.
@@ -195,7 +195,7 @@ impl Camera {
         Self {
             intrinsics,
             height: p.height_m,
-            tilt: p.tilt_deg.to_radians(),
+            rest: p.rest_head(),
             forward: p.forward_m,
             max_depth: p.max_depth as f32,
             rays,
@@ -206,8 +206,21 @@ impl Camera {
         &self.intrinsics
     }
 
-    /// Optical-frame-to-world rotation and translation for a robot pose.
-    fn extrinsics(&self, robot: Pose2) -> (Rotation3<f64>, Vector3<f64>) {
+    /// The head at rest: pan 0, the mount's tilt, the torso down.
+    pub fn rest(&self) -> JointState {
+        let r = self.rest;
+        JointState {
+            stamp: 0.0,
+            pan: r.pan,
+            tilt: r.tilt,
+            torso: r.torso,
+        }
+    }
+
+    /// Optical-frame-to-world rotation and translation for a robot pose and head joints.
+    /// The pan and tilt axes pass through the camera (the Fetch's are a few centimetres
+    /// off it, which the simulator leaves out); the torso lifts it.
+    fn extrinsics_with(&self, robot: Pose2, head: &JointState) -> (Rotation3<f64>, Vector3<f64>) {
         // Optical axes in the body frame (x forward, y left, z up) before tilting:
         // x right = -y, y down = -z, z forward = +x.
         let mount = Rotation3::from_matrix_unchecked(Matrix3::new(
@@ -216,22 +229,28 @@ impl Camera {
             0.0, -1.0, 0.0,
         ));
         // A positive rotation about +y pitches +x (forward) down.
-        let tilt = Rotation3::from_axis_angle(&Vector3::y_axis(), self.tilt);
+        let tilt = Rotation3::from_axis_angle(&Vector3::y_axis(), head.tilt);
+        let pan = Rotation3::from_axis_angle(&Vector3::z_axis(), head.pan);
         let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), robot.yaw);
         let (s, c) = robot.yaw.sin_cos();
         (
-            yaw * tilt * mount,
+            yaw * pan * tilt * mount,
             Vector3::new(
                 robot.x + self.forward * c,
                 robot.y + self.forward * s,
-                self.height,
+                self.height + head.torso,
             ),
         )
     }
 
-    /// Camera-to-world pose of the optical frame.
+    /// Camera-to-world pose of the optical frame, the head at rest.
     pub fn pose(&self, robot: Pose2) -> Pose3 {
-        let (rot, t) = self.extrinsics(robot);
+        self.pose_with(robot, &self.rest())
+    }
+
+    /// Camera-to-world pose of the optical frame for a robot pose and head joints.
+    pub fn pose_with(&self, robot: Pose2, head: &JointState) -> Pose3 {
+        let (rot, t) = self.extrinsics_with(robot, head);
         let q = UnitQuaternion::from_rotation_matrix(&rot);
         let c = q.coords; // nalgebra stores [i, j, k, w]
         Pose3 {
@@ -240,9 +259,21 @@ impl Camera {
         }
     }
 
-    /// Renders one frame from the robot pose.
+    /// Renders one frame from the robot pose, the head at rest.
     pub fn render(&self, geo: &Geometry, robot: Pose2, seq: u64, stamp: f64) -> CameraFrame {
-        let (rot, t) = self.extrinsics(robot);
+        self.render_with(geo, robot, &self.rest(), seq, stamp)
+    }
+
+    /// Renders one frame from the robot pose and head joints.
+    pub fn render_with(
+        &self,
+        geo: &Geometry,
+        robot: Pose2,
+        head: &JointState,
+        seq: u64,
+        stamp: f64,
+    ) -> CameraFrame {
+        let (rot, t) = self.extrinsics_with(robot, head);
         let rot: Matrix3<f32> = rot.matrix().cast::<f32>();
         let origin = Point3::new(t.x as f32, t.y as f32, t.z as f32);
         let n = self.intrinsics.pixels();
@@ -290,7 +321,7 @@ impl Camera {
             seq,
             stamp,
             intrinsics: self.intrinsics,
-            camera_pose: self.pose(robot),
+            camera_pose: self.pose_with(robot, head),
             rgb: rgb.into(),
             depth: depth.into(),
             segmentation: seg.into(),

@@ -8,6 +8,7 @@ pub mod episode;
 pub mod font;
 pub mod gen;
 pub mod geom2;
+pub mod head;
 pub mod node;
 pub mod placement;
 pub mod prior;
@@ -22,6 +23,7 @@ pub mod world;
 
 pub use camera::{seen_instances, Camera, Geometry};
 pub use episode::{shortest_path, shortest_path_any, Change, Episode, EpisodeError, NavGrid, Task};
+pub use head::Head;
 pub use node::{SimError, SimNode, NODE_NAME};
 pub use render::render_topdown;
 pub use scene::{Articulation, Door, Object, ObjectKind, Placement, Room, Scene, SpecError, Wall};

@@ -1,15 +1,16 @@
 //! `SimNode`, the headless bridge as a `cmar_node::Node`: it owns the clock and the world,
-//! applies actuation's commands of tick k-1 at tick k, publishes odometry, camera frames
-//! (by the render rule), container views and the task request, and serves `sim/control`
-//! and `sim/ground_truth`. Bad input is an error value, never a panic.
+//! applies actuation's commands of tick k-1 at tick k (base velocity, articulation, head
+//! and torso targets), publishes odometry, joint states, camera frames (by the render
+//! rule), container views and the task request, and serves `sim/control` and
+//! `sim/ground_truth`. Bad input is an error value, never a panic.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use cmar_msgs::keys::InvalidId;
 use cmar_msgs::{
-    ArticulateAction, CameraFrame, CmdVel, ContainerView, GroundTruth, Keys, Msg, Odometry, Pose2,
-    Relation, SimControl, SimReply, TaskRequest, ViewedObject,
+    ArticulateAction, CameraFrame, CmdVel, ContainerView, GroundTruth, HeadCommand, JointState,
+    Keys, Msg, Odometry, Pose2, Relation, SimControl, SimReply, TaskRequest, ViewedObject,
 };
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use cmar_perception::ground_truth;
@@ -18,6 +19,7 @@ use tracing::debug;
 use crate::camera::{seen_instances, Camera, Geometry};
 use crate::episode::{shortest_path_any, Episode};
 use crate::geom2::wrap_angle;
+use crate::head::Head;
 use crate::prior::{self, Prior};
 use crate::scene::{ObjectKind, Placement, SpecError};
 use crate::structure::Entity;
@@ -53,6 +55,11 @@ struct Run {
     /// Episode ticks processed so far.
     ticks: u64,
     last_frame: Option<Pose2>,
+    /// The head's joints when the last frame was rendered.
+    last_frame_joints: JointState,
+    head: Head,
+    /// A head target received this tick, applied at the next.
+    head_cmd: Option<HeadCommand>,
     /// Sim time of the last frame rendered.
     last_frame_stamp: f64,
     frame_seq: u64,
@@ -124,6 +131,9 @@ impl SimNode {
             world,
             ticks: 0,
             last_frame: None,
+            last_frame_joints: JointState::default(),
+            head: Head::new(&p.camera, &p.fetch),
+            head_cmd: None,
             last_frame_stamp: 0.0,
             frame_seq: 0,
             cmd: CmdVel::default(),
@@ -262,8 +272,10 @@ impl Node for SimNode {
         NodeSpec::new(NODE_NAME, Role::Bridge)
             .subscribe(k.cmd_vel())
             .subscribe(k.articulate())
+            .subscribe(k.head())
             .subscribe(k.task_status())
             .publish(k.odom())
+            .publish(k.joints())
             .publish(k.head_camera_frame())
             .publish(k.head_camera_detections())
             .publish(k.container_view())
@@ -294,6 +306,14 @@ impl Node for SimNode {
             };
             if let Some(run) = self.run.as_mut() {
                 run.articulate.push((a.instance, a.action));
+            }
+            Ok(())
+        } else if key == self.keys.head() {
+            let Msg::HeadCommand(cmd) = msg else {
+                return Err(NodeError::unexpected(key, msg));
+            };
+            if let Some(run) = self.run.as_mut() {
+                run.head_cmd = Some(*cmd);
             }
             Ok(())
         } else if key == self.keys.task_status() {
@@ -335,10 +355,21 @@ impl Node for SimNode {
             // A missing command is a stop: the bridge never replays a stale command.
             let cmd = std::mem::take(&mut run.cmd);
             run.world.step(cmd);
+            if let Some(target) = run.head_cmd.take() {
+                run.head.command(target);
+            }
         } else {
             run.articulate.clear();
             run.cmd = CmdVel::default();
+            run.head_cmd = None;
         }
+        // The head holds its target: unlike the base, a joint that stops receiving
+        // commands stays where it is.
+        let head_moved = run
+            .head
+            .step(if k > 0 { params.sim.dt } else { 0.0 }, stamp);
+        let joints = run.head.joints();
+        ctx.publish(self.keys.joints(), Msg::JointState(joints));
         let (linear, angular) = run.world.velocity();
         let pose = run.world.pose();
         ctx.publish(
@@ -379,6 +410,9 @@ impl Node for SimNode {
                 last.distance_to(pose.xy()) >= c.render_every_m
                     || wrap_angle(pose.yaw - last.yaw).abs().to_degrees() >= c.render_every_deg
                     || run.geometry_stale
+                    // A head that has just come to rest somewhere new: the look it was
+                    // sent for.
+                    || (head_moved && run.head.settled() && moved_head(&run.last_frame_joints, &joints))
                     || (c.render_every_s > 0.0
                         && stamp - run.last_frame_stamp >= c.render_every_s - 1e-9)
             }
@@ -390,9 +424,10 @@ impl Node for SimNode {
             }
             let frame = self
                 .camera
-                .render(&run.geometry, pose, run.frame_seq, stamp);
+                .render_with(&run.geometry, pose, &joints, run.frame_seq, stamp);
             run.frame_seq += 1;
             run.last_frame = Some(pose);
+            run.last_frame_joints = joints;
             run.last_frame_stamp = stamp;
             for id in seen_instances(&frame, c.seen_min_pixels, c.seen_max_depth) {
                 if let Some(Entity::Object(i)) = run.world.ids().entity(id) {
@@ -442,6 +477,11 @@ impl Node for SimNode {
     fn is_idle(&self) -> bool {
         self.run.as_ref().is_none_or(|r| r.finished)
     }
+}
+
+/// Whether the head's joints differ between two states.
+fn moved_head(a: &JointState, b: &JointState) -> bool {
+    (a.pan, a.tilt, a.torso) != (b.pan, b.tilt, b.torso)
 }
 
 /// A frame and its ground-truth detections: the simulator is its own perfect detector,

@@ -163,3 +163,52 @@ fn renders_the_fixture_fast_enough() {
         assert!(per_frame < 0.02, "{:.1} ms per frame", per_frame * 1e3);
     }
 }
+
+/// A wall shelf 1.7–1.9 m up with a cup on it, 1.5 m in front of the robot.
+const HIGH_SHELF: &str = r#"[
+    {"id": "shelf", "category": "shelf", "position": [2.65, 2.0, 1.75], "yaw": 3.14159265,
+     "size": [0.3, 0.8, 0.1], "kind": "container"},
+    {"id": "cup", "category": "cup", "position": [2.65, 2.0, 1.85], "size": [0.1, 0.1, 0.1],
+     "kind": "movable", "parent": "shelf", "relation": "on_top"}
+]"#;
+
+#[test]
+fn a_head_tilted_up_sees_a_high_shelf_that_the_level_head_misses() {
+    let world = world_with(HIGH_SHELF, Pose2::new(1.0, 2.0, 0.0));
+    let geo = Geometry::build(&world);
+    let cup = world.ids().id(Entity::Object(1));
+    let p = Params::default().camera;
+    let cam = Camera::new(&p);
+    let sees_cup = |head: &cmar_msgs::JointState| {
+        let f = cam.render_with(&geo, world.pose(), head, 0, 0.0);
+        seen_instances(&f, 1, p.max_depth).contains(&cup)
+    };
+    let rest = cam.rest();
+    assert!(!sees_cup(&rest), "the head at rest already sees the cup");
+    let level = cmar_msgs::JointState { tilt: 0.0, ..rest };
+    assert!(!sees_cup(&level), "the level head already sees the cup");
+    // 20° up: the top of the view is ~42° above the horizon, 1.4 m up at 1.6 m.
+    let up = cmar_msgs::JointState {
+        tilt: -20f64.to_radians(),
+        ..rest
+    };
+    assert!(sees_cup(&up), "the head tilted up misses the cup");
+    // The torso raises the camera as well: 0.386 m up, the head level.
+    let lifted = cmar_msgs::JointState {
+        torso: cmar_msgs::TORSO_MAX,
+        tilt: -10f64.to_radians(),
+        ..rest
+    };
+    let pose = cam.pose_with(world.pose(), &lifted);
+    assert!((pose.translation[2] - p.height_m - cmar_msgs::TORSO_MAX).abs() < 1e-12);
+    // Panned a quarter turn left, the camera looks along +y.
+    let panned = cmar_msgs::JointState {
+        pan: std::f64::consts::FRAC_PI_2,
+        tilt: 0.0,
+        ..rest
+    };
+    let [x, y, z, w] = cam.pose_with(world.pose(), &panned).rotation;
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let forward = q * nalgebra::Vector3::z();
+    assert!(forward.y > 0.999, "{forward:?}");
+}
