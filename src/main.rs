@@ -96,6 +96,11 @@ enum BenchCommand {
         after_help = "Example: cmar bench compare results/camera-protocol/baseline results/camera-protocol/frames-half"
     )]
     Compare(cmar_bench::compare::CompareArgs),
+    /// Joins the shards of one suite (`--shard K/N` runs) into the unsharded run's files.
+    #[command(
+        after_help = "Example: cmar bench merge /tmp/ios-1 /tmp/ios-2 --out results/ios-test"
+    )]
+    Merge(cmar_bench::shard::MergeArgs),
     /// Zenoh transport: latency and throughput of raw zenoh and of the cmar executor.
     #[command(after_help = "Example: cmar bench transport --messages 800")]
     Transport(bench_transport::TransportArgs),
@@ -151,6 +156,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),
         Command::Bench(BenchCommand::Tr(args)) => bench::run(cmar_sim::Task::Tr, &args),
         Command::Bench(BenchCommand::Compare(args)) => cmar_bench::compare::run(&args),
+        Command::Bench(BenchCommand::Merge(args)) => cmar_bench::shard::merge(&args),
         Command::Bench(BenchCommand::Map(args)) => bench_map::run(&args),
         Command::Bench(BenchCommand::Render(args)) => bench_render::run(&args),
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),

@@ -1,5 +1,5 @@
 //! `cmar bench`: every method completes a small suite, failures carry their reason, and
-//! two runs with the same seed write byte-identical summaries.
+//! a run and the merge of its two shards write byte-identical summaries.
 
 mod common;
 
@@ -64,14 +64,56 @@ fn every_method_completes_and_the_summary_is_reproducible() {
         md.contains("| unstructured-llm | needs an LLM backend"),
         "{md}"
     );
-    bench(&b, "all");
-    for f in ["summary.json", "summary.md", "episodes.csv"] {
-        assert_eq!(
-            std::fs::read(a.join(f)).expect("first run"),
-            std::fs::read(b.join(f)).expect("second run"),
-            "{f} differs between two runs with the same seed"
+    // The same suite again as two shards (one each process), merged: the unsharded
+    // run's files byte for byte, so a run is reproducible and shards are exact.
+    let (s1, s2) = (dir.join("shard-1"), dir.join("shard-2"));
+    for (k, out) in [("1/2", &s1), ("2/2", &s2)] {
+        bench_ios(&[
+            "--methods".as_ref(),
+            "all".as_ref(),
+            "--seed".as_ref(),
+            "3".as_ref(),
+            "--shard".as_ref(),
+            k.as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ]);
+        assert!(
+            !out.join("summary.md").exists(),
+            "a shard writes no summary"
         );
     }
+    let merge = |shards: &[&Path]| {
+        Command::new(env!("CARGO_BIN_EXE_cmar"))
+            .current_dir(common::repo())
+            .args(["bench", "merge"])
+            .args(shards)
+            .arg("--out")
+            .arg(&b)
+            .output()
+            .expect("cmar runs")
+    };
+    let done = merge(&[&s2, &s1]);
+    assert!(
+        done.status.success(),
+        "cmar bench merge failed:\n{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    for f in ["summary.json", "summary.md", "episodes.csv"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).expect("the unsharded run"),
+            std::fs::read(b.join(f)).expect("the merged shards"),
+            "{f} differs between the unsharded run and its merged shards"
+        );
+    }
+    // A missing or doubled shard is refused, naming it.
+    let err = |o: Output| String::from_utf8_lossy(&o.stderr).to_string();
+    let missing = merge(&[&s1]);
+    assert!(!missing.status.success());
+    assert!(err(missing).contains("shards missing: 2/2"));
+    let twice = merge(&[&s1, &s1]);
+    assert!(!twice.status.success());
+    assert!(err(twice).contains("shard 1/2 is given twice"));
 }
 
 fn tempfile_dir(name: &str) -> std::path::PathBuf {

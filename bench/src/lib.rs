@@ -1,6 +1,6 @@
 //! `cmar bench` and `cmar eval`: the paper's suites (`suites`, with their seeded episodes
 //! in `suite`, statistics in `stats`, reports in `report` and run-to-run comparisons in
-//! `compare`), the paper's evaluation tables (`eval`), and the benchmarks of the parts:
+//! `compare`, sharded runs and their merge in `shard`), the paper's evaluation tables (`eval`), and the benchmarks of the parts:
 //! transport, mapping, the head camera, commonsense, the decoders (`fuzz`) and the
 //! hardware bridge against a real roscore (`hardware`).
 
@@ -11,8 +11,9 @@ pub mod fuzz;
 pub mod hardware;
 pub mod map;
 pub mod render;
-mod report;
+pub mod report;
 pub mod robot_cpu;
+pub mod shard;
 pub mod sim_ros;
 mod stats;
 pub mod stop_trials;

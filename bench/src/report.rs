@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::stats::{bootstrap, mean, paired};
 use crate::suite::SuiteEpisode;
@@ -28,7 +28,7 @@ const PAPER_IOS: &[(&str, [f64; 4])] = &[
     ("cmar-greedy-order", [98.3, 74.9, 3.1, 11.5]),
 ];
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EpisodeRow {
     pub method: String,
     pub level: Option<u8>,
@@ -244,7 +244,7 @@ pub struct Report {
 }
 
 /// An LLM run's answers, summed over its episodes' reasoners.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Answers {
     /// Questions answered.
     pub decisions: u64,
@@ -262,6 +262,14 @@ impl Answers {
         self.calls += a.calls;
         self.replay_hits += a.replay_hits;
         self.fallbacks += a.fallbacks.len() as u64;
+    }
+
+    /// Adds another run's (a shard's) counts.
+    pub fn merge(&mut self, a: &Answers) {
+        self.decisions += a.decisions;
+        self.calls += a.calls;
+        self.replay_hits += a.replay_hits;
+        self.fallbacks += a.fallbacks;
     }
 }
 

@@ -1,6 +1,8 @@
 //! `cmar bench ios|nts|tr`: the paper's comparison as one command. Every method runs the
 //! same seeded episodes under the lockstep executor (rayon over episodes); the summary is
-//! a pure function of the inputs, so the same seed gives byte-identical summaries.
+//! a pure function of the inputs, so the same seed gives byte-identical summaries. With
+//! `--shard K/N` a run does its share of the jobs and leaves the summaries to
+//! `cmar bench merge` (`shard`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -48,6 +50,10 @@ pub struct BenchArgs {
     /// answer gets the embedded answer, and the summary counts those.
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
+    /// Run only shard K of N (1 ≤ K ≤ N: every N-th job of the suite), writing
+    /// `shard.json` to --out for `cmar bench merge`.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<crate::shard::Shard>,
 }
 
 /// The reasoner behind every commonsense question of a benchmark run.
@@ -166,9 +172,18 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         args.seed,
         &params,
     )?;
-    let jobs: Vec<(usize, usize)> = (0..methods.len())
+    let all_jobs: Vec<(usize, usize)> = (0..methods.len())
         .flat_map(|m| (0..episodes.len()).map(move |e| (m, e)))
         .collect();
+    let jobs: Vec<(usize, usize)> = match args.shard {
+        Some(s) => all_jobs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| s.owns(*i))
+            .map(|(_, j)| *j)
+            .collect(),
+        None => all_jobs.clone(),
+    };
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} episodes  {per_sec}  eta {eta}")
@@ -218,17 +233,6 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
             a.fallbacks, a.decisions
         );
     }
-    // Method, then level, house and seed: the rows of two methods pair up episode by episode.
-    rows.sort_by(|a, b| {
-        (a.method_index(&methods), a.level, &a.house, a.seed).cmp(&(
-            b.method_index(&methods),
-            b.level,
-            &b.house,
-            b.seed,
-        ))
-    });
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
     let task_name = format!("{task:?}").to_lowercase();
     // Say where a replayed run's answers came from: not from a live server.
     let backend = match (
@@ -238,19 +242,78 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         (b, "replay") => format!("{b} (replayed from {})", params.commonsense.replay_dir),
         (b, _) => b.to_string(),
     };
-    let mut report = crate::report::Report::new(&task_name, &backend, &methods, &rows, args.seed);
-    report.needs_llm = skipped;
-    report.answers = answers;
-    crate::report::write_all(&args.out, &report, &rows, wall)?;
+    if let Some(shard) = args.shard {
+        let n = rows.len();
+        let file = crate::shard::ShardFile {
+            format: crate::shard::FORMAT,
+            fingerprint: crate::shard::fingerprint(&task_name, args, &methods, &params)?,
+            shard,
+            jobs: all_jobs.len(),
+            task: task_name,
+            backend,
+            methods,
+            needs_llm: skipped,
+            seed: args.seed,
+            answers,
+            wall_s: wall,
+            row_wall_s: rows.iter().map(|r| r.wall_s).collect(),
+            rows,
+        };
+        let path = file.write(&args.out)?;
+        println!(
+            "shard {}/{}: {n} of {} jobs in {wall:.1} s; written to {} (join the shards with \
+             `cmar bench merge DIR... --out DIR`)",
+            shard.k,
+            shard.n,
+            all_jobs.len(),
+            path.display()
+        );
+        return Ok(());
+    }
+    let n = rows.len();
+    let report = write_suite(
+        &args.out, &task_name, &backend, &methods, skipped, answers, rows, args.seed, wall,
+    )?;
     println!("{}", report.markdown());
     println!(
         "{} episodes × {} methods in {wall:.1} s ({:.1} episodes/s); written to {}",
         episodes.len(),
         methods.len(),
-        rows.len() as f64 / wall.max(1e-9),
+        n as f64 / wall.max(1e-9),
         args.out.display()
     );
     Ok(())
+}
+
+/// Sorts a whole suite's rows, summarises them and writes the run's files to `out`: the
+/// one way both an unsharded run and a merge of shards end, so their files are the same.
+#[allow(clippy::too_many_arguments)]
+pub fn write_suite(
+    out: &std::path::Path,
+    task: &str,
+    backend: &str,
+    methods: &[String],
+    needs_llm: Vec<String>,
+    answers: Option<crate::report::Answers>,
+    mut rows: Vec<EpisodeRow>,
+    seed: u64,
+    wall_s: f64,
+) -> Result<crate::report::Report> {
+    // Method, then level, house and seed: the rows of two methods pair up episode by episode.
+    rows.sort_by(|a, b| {
+        (a.method_index(methods), a.level, &a.house, a.seed).cmp(&(
+            b.method_index(methods),
+            b.level,
+            &b.house,
+            b.seed,
+        ))
+    });
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut report = crate::report::Report::new(task, backend, methods, &rows, seed);
+    report.needs_llm = needs_llm;
+    report.answers = answers;
+    crate::report::write_all(out, &report, &rows, wall_s)?;
+    Ok(report)
 }
 
 #[cfg(test)]
