@@ -1,5 +1,6 @@
 //! The emulator episode end to end through a real roscore: `cmar sim-ros`'s emulator
-//! behind the Fetch's ROS 1 topics, the example Python detector relaying its ground
+//! behind the Fetch's ROS 1 topics (the head looking up at each place through
+//! point_head), the example Python detector relaying its ground
 //! truth, and the hardware bridge with the robot nodes searching by the wall clock. The
 //! episode must succeed as the same episode does in the headless sim under lockstep,
 //! opening the TV stand's drawer the remote is in, within three times the headless
@@ -51,7 +52,9 @@ fn an_episode_through_roscore_and_the_emulator_finds_the_target_as_the_headless_
     let Some(python) = python() else { return };
     let _serial = common::serial();
     std::env::set_current_dir(common::repo()).expect("the repo root");
-    let params = Params::load(std::path::Path::new("config/cmar.toml")).expect("params");
+    // With the look at each place on, so that the head and torso go through ROS too.
+    let mut params = Params::load(std::path::Path::new("config/cmar.toml")).expect("params");
+    params.inspection.look_up_deg = 20.0;
     let scene =
         Scene::load(std::path::Path::new("config/scenes/fixture_house.json")).expect("scene");
     let (target, seed) = ("remote", 3);
@@ -68,7 +71,17 @@ fn an_episode_through_roscore_and_the_emulator_finds_the_target_as_the_headless_
         camera_every_tick: false,
         timeout_s: 300.0,
     };
-    let (ros, _) = run_episode(episode, &params, &net, &options).expect("the episode through ROS");
+    let run = run_episode(episode, &params, &net, &options).expect("the episode through ROS");
+    let ros = run.outcome;
+    // Every look is two point_head goals (up, then back), each answered when the
+    // emulator's joints reach it: the bridge turned HeadCommands into goals and
+    // /joint_states back into the JointStates that end actuation's looks.
+    let (reached, other) = run.head_goals;
+    eprintln!("  head goals reached {reached}, ended otherwise {other}");
+    assert!(
+        reached >= 2,
+        "no look went through point_head: {reached} reached, {other} otherwise"
+    );
     eprintln!(
         "{target}/{seed}\n  headless {}\n  ROS      {}",
         headless.line(),

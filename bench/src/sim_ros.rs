@@ -132,8 +132,9 @@ pub fn run(args: &SimRosBenchArgs) -> Result<()> {
         let (headless, trace) = run_lockstep(&params, &episode, &args.planner, None, false)?;
         let mut block = format!("{spec}\n{}\n", row("headless", &headless));
         for run in 1..=args.repeat.max(1) {
-            let (ros, decisions) = run_episode(episode.clone(), &params, &args.net, &options)
+            let run_ros = run_episode(episode.clone(), &params, &args.net, &options)
                 .with_context(|| format!("{spec} through ROS"))?;
+            let (ros, decisions) = (run_ros.outcome, run_ros.decisions);
             let ok = agrees(&headless, &ros);
             agreed += ok as usize;
             runs += 1;

@@ -13,5 +13,6 @@ pub mod llm_gateway;
 pub mod net;
 pub mod pybullet;
 pub mod sim_ros;
+pub mod sim_ros_head;
 
 pub use net::NetArgs;

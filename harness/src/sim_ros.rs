@@ -2,9 +2,10 @@
 //! hardware bridge can be driven end to end without a robot. It joins a ROS master as
 //! the robot's drivers would and speaks their topics and types (config
 //! `config/robots/fetch-ros1.toml`): RGB (`rgb8`) and depth (`32FC1`) images with
-//! camera_info, `/odom` and `/tf` (`odom -> base_link`, and the
-//! head camera's mount on `/tf_static`), `/cmd_vel` obeyed with the base controller's
-//! 0.25 s timeout, and the open-container action served.
+//! camera_info, `/odom` and `/tf` (`odom -> base_link`, `base_link -> head_tilt_link`
+//! from the head's joints, and the camera's mount on `/tf_static`), `/joint_states`,
+//! `/cmd_vel` obeyed with the base controller's 0.25 s timeout, the head and torso
+//! controllers' actions (`sim_ros_head`) and the open-container action served.
 //!
 //! What no ROS robot has goes to zenoh, on the robot's keys: the ground truth for metrics
 //! on `sim/**` (the queryable `sim/ground_truth`, and each image's ground-truth detections
@@ -20,8 +21,8 @@
 //! ROS sees nearly the frames the same episode in the headless sim sees, and at least
 //! every 0.5 s, which keeps the stream fresh for the bridge's 1 s staleness rule (the
 //! headless sim renders nothing while the robot creeps or stands); while the robot stands
-//! where the last frame was taken, that image is re-sent each tick (it is still true). `--camera-every-tick`
-//! renders each moving tick instead. An image is published one tick after the instant it
+//! where the last frame was taken, the head where it was, that image is re-sent each tick
+//! (it is still true). `--camera-every-tick` renders each moving tick instead. An image is published one tick after the instant it
 //! shows, stamped with that instant, as a real camera's arrive late; the bridge poses it
 //! from tf at its stamp.
 
@@ -34,13 +35,14 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use cmar_fetch_ros1::convert::{ros_time, unix_now};
 use cmar_fetch_ros1::ros::{
-    actionlib_msgs, cmar_msgs as ros_cmar, geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs,
+    actionlib_msgs, cmar_msgs as ros_cmar, control_msgs, geometry_msgs, nav_msgs, sensor_msgs,
+    std_msgs, tf2_msgs,
 };
 use cmar_fetch_ros1::shell::{advertise, subscribe};
 use cmar_fetch_ros1::FetchRos1Config;
 use cmar_msgs::{
     is_memory_stamp, ArticulateAction, CameraFrame, CmdVel, ContainerView, Detections, GroundTruth,
-    Keys, Msg, Pose2, Pose3,
+    HeadCommand, JointState, Keys, Msg, Pose2, Pose3,
 };
 use cmar_node::{Lockstep, Node, Params};
 use cmar_runtime::Observer;
@@ -49,6 +51,8 @@ use cmar_sim::{Episode, SimNode};
 use roslibrust::ros1::{NodeHandle, Publisher};
 use tracing::{info, warn};
 use zenoh::Wait;
+
+use crate::sim_ros_head::{self as head, Controller, Controllers, HeadGoal};
 
 /// The base controller drops a command older than this (REFERENCE §7).
 const COMMAND_TIMEOUT_S: f64 = 0.25;
@@ -104,6 +108,16 @@ struct RosOut {
     /// Latched: lives as long as the emulator.
     _tf_static: Publisher<tf2_msgs::TFMessage>,
     result: Publisher<ros_cmar::OpenContainerActionResult>,
+    joint_states: Publisher<sensor_msgs::JointState>,
+    point_result: Publisher<control_msgs::PointHeadActionResult>,
+    torso_result: Publisher<control_msgs::FollowJointTrajectoryActionResult>,
+}
+
+/// Counts of the head and torso goals the emulator ended: reached, and otherwise.
+#[derive(Debug, Clone, Default)]
+pub struct HeadResults {
+    pub reached: Arc<std::sync::atomic::AtomicU64>,
+    pub other: Arc<std::sync::atomic::AtomicU64>,
 }
 
 /// A running emulator: the simulation loop on its own thread, its ROS node on a small
@@ -112,6 +126,7 @@ pub struct Emulator {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Result<()>>>,
     ground_truth: Arc<Mutex<Option<GroundTruth>>>,
+    head_results: HeadResults,
     _runtime: tokio::runtime::Runtime,
     _node: NodeHandle,
 }
@@ -146,13 +161,17 @@ impl Emulator {
             .map_err(|e| anyhow!("joining the ROS master at {master}: {e}"))?;
         let latest_cmd: LatestCmd = Arc::default();
         let (goal_tx, goal_rx) = channel();
+        let (head_tx, head_rx) = channel();
         let out = runtime.block_on(ros_side(
             &node,
             config,
             &camera,
             latest_cmd.clone(),
             goal_tx,
+            head_tx,
         ))?;
+        let rest = params.camera.rest_head();
+        let head_results = HeadResults::default();
         let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "sim")?;
         let ground_truth: Arc<Mutex<Option<GroundTruth>>> = Arc::default();
         let queryable = serve_ground_truth(&observer, &keys, ground_truth.clone())?;
@@ -174,6 +193,12 @@ impl Emulator {
             image_seq: 0,
             last_image: None,
             due: false,
+            head_goals: head_rx,
+            controllers: Controllers::new(rest, &config.pose.base_frame),
+            head_sent: rest,
+            head_results: head_results.clone(),
+            joints: camera.rest(),
+            camera_origin: camera.pose_with(Pose2::new(0.0, 0.0, 0.0), &level(&camera)),
         };
         let thread = std::thread::Builder::new()
             .name("sim-ros".into())
@@ -183,9 +208,18 @@ impl Emulator {
             stop,
             thread: Some(thread),
             ground_truth,
+            head_results,
             _runtime: runtime,
             _node: node,
         })
+    }
+
+    /// How many head and torso goals reached their target, and how many ended otherwise.
+    pub fn head_results(&self) -> (u64, u64) {
+        (
+            self.head_results.reached.load(Ordering::SeqCst),
+            self.head_results.other.load(Ordering::SeqCst),
+        )
     }
 
     /// The simulator's ground truth after its latest tick.
@@ -263,6 +297,20 @@ fn transform(
     }
 }
 
+fn same_joints(a: &JointState, b: &JointState) -> bool {
+    (a.pan, a.tilt, a.torso) == (b.pan, b.tilt, b.torso)
+}
+
+/// The head level and straight, the torso down: the camera's mount alone.
+fn level(camera: &Camera) -> JointState {
+    JointState {
+        pan: 0.0,
+        tilt: 0.0,
+        torso: 0.0,
+        ..camera.rest()
+    }
+}
+
 /// The base on the floor as a 3-D pose.
 fn base_pose(p: Pose2) -> Pose3 {
     let (s, c) = (0.5 * p.yaw).sin_cos();
@@ -279,6 +327,7 @@ async fn ros_side(
     camera: &Camera,
     latest_cmd: LatestCmd,
     goals: Sender<OpenGoal>,
+    head_goals: Sender<HeadGoal>,
 ) -> Result<RosOut> {
     let c = config;
     let action = |topic: &str| format!("{}/{topic}", c.open.action);
@@ -293,15 +342,16 @@ async fn ros_side(
             .await
             .map_err(|e| anyhow!("advertising {}: {e}", c.pose.tf_static))?,
         result: advertise(nh, &action("result"), 4).await?,
+        joint_states: advertise(nh, &c.head.joint_states, 10).await?,
+        point_result: advertise(nh, &format!("{}/result", c.head.point_head), 4).await?,
+        torso_result: advertise(nh, &format!("{}/result", c.head.torso), 4).await?,
     };
-    // The camera's mount: the optical frame in base_link, from the camera model with the
-    // robot at the origin.
-    let mount = transform(
-        &c.pose.base_frame,
-        &c.camera.optical_frame,
-        unix_now(),
-        &camera.pose(Pose2::new(0.0, 0.0, 0.0)),
-    );
+    head::subscribe_goals(nh, &c.head, head_goals).await?;
+    // The camera's mount: the optical frame in the tilt link, from the camera model with
+    // the head level and the robot at the origin (the link sits at the camera).
+    let mut mount = camera.pose_with(Pose2::new(0.0, 0.0, 0.0), &level(camera));
+    mount.translation = [0.0; 3];
+    let mount = transform(head::TILT_LINK, &c.camera.optical_frame, unix_now(), &mount);
     out._tf_static
         .publish(&tf2_msgs::TFMessage {
             transforms: vec![mount],
@@ -392,8 +442,9 @@ struct Image {
     detections: Arc<Detections>,
     /// The instant it shows (unix seconds).
     stamp: f64,
-    /// The base's pose when it was rendered.
+    /// The base's pose and the head's joints when it was rendered.
     pose: Pose2,
+    joints: JointState,
 }
 
 struct Loop {
@@ -413,6 +464,14 @@ struct Loop {
     last_image: Option<Image>,
     /// `last_image` shows the tick just run and goes out at the next.
     due: bool,
+    head_goals: Receiver<HeadGoal>,
+    controllers: Controllers,
+    /// The head target last given to the simulator, and its joints after the last tick.
+    head_sent: HeadCommand,
+    head_results: HeadResults,
+    joints: JointState,
+    /// The camera in base_link with the head level and the torso down.
+    camera_origin: Pose3,
 }
 
 impl Loop {
@@ -423,6 +482,7 @@ impl Loop {
             self.bus.tap(&k.head_camera_frame()),
             self.bus.tap(&k.head_camera_detections()),
             self.bus.tap(&k.container_view()),
+            self.bus.tap(&k.joints()),
         );
         let (_status_sub, statuses) = self.observer.subscribe(&k.task_status())?;
         let period = Duration::from_secs_f64(self.dt);
@@ -453,7 +513,28 @@ impl Loop {
             while let Ok(input) = statuses.try_recv() {
                 self.bus.inject(&k.task_status(), input.stamped.msg);
             }
+            let head_goals: Vec<HeadGoal> = self.head_goals.try_iter().collect();
+            for g in head_goals {
+                for o in self.controllers.goal(g, &self.joints) {
+                    self.answer_head(o)?;
+                }
+            }
+            let target = self.controllers.target();
+            if target != self.head_sent {
+                self.head_sent = target;
+                self.bus.inject(&k.head(), Msg::HeadCommand(target));
+            }
             self.bus.step();
+            for input in self.bus.drain_tap(taps.4) {
+                if let Msg::JointState(j) = input.msg() {
+                    self.joints = *j;
+                }
+            }
+            let js = head::joint_state_msg(&self.joints, &self.config.head, header("", now, 0));
+            self.publish(&self.out.joint_states, &js, &self.config.head.joint_states)?;
+            for o in self.controllers.reached(&self.joints) {
+                self.answer_head(o)?;
+            }
 
             let mut pose = None;
             for input in self.bus.drain_tap(taps.0) {
@@ -474,17 +555,18 @@ impl Loop {
                             detections: dets.clone(),
                             stamp: now,
                             pose,
+                            joints: self.joints,
                         });
                         self.due = true;
                     }
                 }
             }
             if frames.is_empty() {
-                // No new frame. Standing where the last was taken, the camera sees the
-                // same image again at this instant; moving, it has nothing true to send
-                // until the simulator renders the next.
+                // No new frame. Standing where the last was taken, the head where it
+                // was, the camera sees the same image again at this instant; moving, it
+                // has nothing true to send until the simulator renders the next.
                 if let (Some(img), Some(pose)) = (self.last_image.as_mut(), pose) {
-                    if img.pose == pose {
+                    if img.pose == pose && same_joints(&img.joints, &self.joints) {
                         img.stamp = now;
                         self.due = true;
                     }
@@ -536,8 +618,12 @@ impl Loop {
     fn publish_odometry(&self, o: &cmar_msgs::Odometry, stamp: f64) -> Result<()> {
         let p = &self.config.pose;
         let base = base_pose(o.pose);
+        let tilt = head::tilt_link(&self.camera_origin, &self.joints);
         let tf = tf2_msgs::TFMessage {
-            transforms: vec![transform(&p.odom_frame, &p.base_frame, stamp, &base)],
+            transforms: vec![
+                transform(&p.odom_frame, &p.base_frame, stamp, &base),
+                transform(&p.base_frame, head::TILT_LINK, stamp, &tilt),
+            ],
         };
         self.publish(&self.out.tf, &tf, &p.tf)?;
         let t = &tf.transforms[0].transform;
@@ -608,6 +694,46 @@ impl Loop {
         self.publish(&self.out.info, &info, &c.rgb_info)?;
         self.publish(&self.out.rgb, &rgb, &c.rgb)?;
         self.publish(&self.out.depth, &depth, &c.depth)
+    }
+
+    /// A head or torso goal's result.
+    fn answer_head(&self, o: head::Outcome) -> Result<()> {
+        let counter = if o.status == 3 {
+            &self.head_results.reached
+        } else {
+            &self.head_results.other
+        };
+        counter.fetch_add(1, Ordering::SeqCst);
+        let h = header("", unix_now(), 0);
+        let status = actionlib_msgs::GoalStatus {
+            goal_id: o.id,
+            status: o.status,
+            text: o.text.clone(),
+        };
+        match o.controller {
+            Controller::Head => {
+                let msg = control_msgs::PointHeadActionResult {
+                    header: h,
+                    status,
+                    result: Default::default(),
+                };
+                let topic = format!("{}/result", self.config.head.point_head);
+                self.publish(&self.out.point_result, &msg, &topic)
+            }
+            Controller::Torso => {
+                let ok = o.status == 3;
+                let msg = control_msgs::FollowJointTrajectoryActionResult {
+                    header: h,
+                    status,
+                    result: control_msgs::FollowJointTrajectoryResult {
+                        error_code: if ok { 0 } else { -1 },
+                        error_string: if ok { String::new() } else { o.text },
+                    },
+                };
+                let topic = format!("{}/result", self.config.head.torso);
+                self.publish(&self.out.torso_result, &msg, &topic)
+            }
+        }
     }
 
     fn answer(&self, goal: OpenGoal, opened: bool) -> Result<()> {
@@ -692,7 +818,7 @@ pub fn run_episode(
     params: &Params,
     net: &crate::net::NetArgs,
     options: &RosEpisodeOptions,
-) -> Result<(crate::episode::Outcome, Vec<String>)> {
+) -> Result<RosEpisode> {
     let started = Instant::now();
     let core = cmar_fetch_ros1::rosmaster::RosCore::start()?;
     let mut config = FetchRos1Config::load(std::path::Path::new("config/robots/fetch-ros1.toml"))?;
@@ -722,6 +848,7 @@ pub fn run_episode(
     // freeze the ground truth before reading it.
     std::thread::sleep(Duration::from_millis(300));
     let gt = emulator.ground_truth();
+    let head_goals = emulator.head_results();
     emulator.stop()?;
     detector.stop()?;
     let status = status?;
@@ -733,10 +860,21 @@ pub fn run_episode(
             _ => None,
         })
         .collect();
-    Ok((
-        crate::episode::outcome(&status, &gt, started.elapsed().as_secs_f64()),
+    Ok(RosEpisode {
+        outcome: crate::episode::outcome(&status, &gt, started.elapsed().as_secs_f64()),
         decisions,
-    ))
+        head_goals,
+    })
+}
+
+/// What one episode through ROS gave.
+#[derive(Debug, Clone)]
+pub struct RosEpisode {
+    pub outcome: crate::episode::Outcome,
+    /// The planner's decisions, one line each.
+    pub decisions: Vec<String>,
+    /// Head and torso goals the emulator's controllers reached, and ended otherwise.
+    pub head_goals: (u64, u64),
 }
 
 /// The example detector as a child process.

@@ -36,6 +36,7 @@ pub struct FetchRos1Config {
     pub pose: PoseSection,
     pub base: BaseSection,
     pub open: OpenSection,
+    pub head: HeadSection,
     pub safety: SafetySection,
 }
 
@@ -184,6 +185,56 @@ impl Default for OpenSection {
     }
 }
 
+/// The Fetch's head turns at most this fast (fetch.urdf's velocity limit, rad/s).
+pub const FETCH_MAX_HEAD_VELOCITY: f64 = 1.57;
+/// The torso lifts at most this fast (m/s).
+pub const FETCH_MAX_TORSO_SPEED: f64 = 0.1;
+
+/// `[head]`: the head and torso controllers (robot_controllers) and `/joint_states`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HeadSection {
+    /// The head's control_msgs/PointHead action.
+    pub point_head: String,
+    /// The torso's control_msgs/FollowJointTrajectory action.
+    pub torso: String,
+    pub joint_states: String,
+    pub pan_joint: String,
+    pub tilt_joint: String,
+    pub torso_joint: String,
+    /// The frame whose x axis PointHead aims (the Fetch's controller aims the tilt link).
+    pub pointing_frame: String,
+    /// How far along the commanded direction the aimed-at point lies (m).
+    pub look_distance_m: f64,
+    /// PointHead's `max_velocity` (rad/s).
+    pub max_velocity: f64,
+    /// The torso trajectory's speed (m/s): its duration is the lift over this.
+    pub torso_speed: f64,
+    /// Joint states go to cmar at most this often (Hz).
+    pub joint_states_rate_hz: f64,
+    /// A head or torso goal without a result after this long is cancelled (seconds).
+    pub timeout_s: f64,
+}
+
+impl Default for HeadSection {
+    fn default() -> Self {
+        Self {
+            point_head: "/head_controller/point_head".into(),
+            torso: "/torso_controller/follow_joint_trajectory".into(),
+            joint_states: "/joint_states".into(),
+            pan_joint: "head_pan_joint".into(),
+            tilt_joint: "head_tilt_joint".into(),
+            torso_joint: "torso_lift_joint".into(),
+            pointing_frame: "head_tilt_link".into(),
+            look_distance_m: 2.0,
+            max_velocity: 1.0,
+            torso_speed: FETCH_MAX_TORSO_SPEED,
+            joint_states_rate_hz: 20.0,
+            timeout_s: 10.0,
+        }
+    }
+}
+
 /// `[safety]`: when the bridge stops the base by itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -256,7 +307,7 @@ impl FetchRos1Config {
                 ),
             ));
         }
-        let topics: [(&'static str, &str); 11] = [
+        let topics: [(&'static str, &str); 14] = [
             ("camera.rgb", &self.camera.rgb),
             ("camera.rgb_info", &self.camera.rgb_info),
             ("camera.depth", &self.camera.depth),
@@ -270,6 +321,9 @@ impl FetchRos1Config {
             ("pose.tf_static", &self.pose.tf_static),
             ("base.cmd_vel", &self.base.cmd_vel),
             ("open.action", &self.open.action),
+            ("head.point_head", &self.head.point_head),
+            ("head.torso", &self.head.torso),
+            ("head.joint_states", &self.head.joint_states),
             (
                 "camera.optical_frame",
                 &format!("/{}", self.camera.optical_frame),
@@ -287,6 +341,10 @@ impl FetchRos1Config {
             ("pose.map_frame", &self.pose.map_frame),
             ("pose.odom_frame", &self.pose.odom_frame),
             ("pose.base_frame", &self.pose.base_frame),
+            ("head.pan_joint", &self.head.pan_joint),
+            ("head.tilt_joint", &self.head.tilt_joint),
+            ("head.torso_joint", &self.head.torso_joint),
+            ("head.pointing_frame", &self.head.pointing_frame),
         ] {
             if !is_ros_name(frame) {
                 return Err(bad(field, format!("must be a frame id, got {frame:?}")));
@@ -338,6 +396,35 @@ impl FetchRos1Config {
             &bad,
         )?;
         positive(self.open.timeout_s, "open.timeout_s", &bad)?;
+        capped(
+            self.head.max_velocity,
+            FETCH_MAX_HEAD_VELOCITY,
+            "head.max_velocity",
+            &bad,
+        )?;
+        capped(
+            self.head.torso_speed,
+            FETCH_MAX_TORSO_SPEED,
+            "head.torso_speed",
+            &bad,
+        )?;
+        if !(self.head.look_distance_m.is_finite()
+            && (0.5..=10.0).contains(&self.head.look_distance_m))
+        {
+            return Err(bad(
+                "head.look_distance_m",
+                format!(
+                    "must be in [0.5, 10] m (beyond the head's offsets, within the room), got {}",
+                    self.head.look_distance_m
+                ),
+            ));
+        }
+        positive(
+            self.head.joint_states_rate_hz,
+            "head.joint_states_rate_hz",
+            &bad,
+        )?;
+        positive(self.head.timeout_s, "head.timeout_s", &bad)?;
         if !(self.safety.command_timeout_s > 0.0
             && self.safety.command_timeout_s <= CONTROLLER_TIMEOUT_S)
         {
@@ -447,6 +534,12 @@ mod tests {
             ("[ros]\nmaster = \"localhost:11311\"\n", "ros.master"),
             ("[pose]\nmap_frame = \"map frame\"\n", "pose.map_frame"),
             ("[open]\ntimeout_s = 0\n", "open.timeout_s"),
+            ("[head]\nmax_velocity = 3.0\n", "head.max_velocity"),
+            ("[head]\ntorso_speed = 0.5\n", "head.torso_speed"),
+            ("[head]\nlook_distance_m = 0.1\n", "head.look_distance_m"),
+            ("[head]\npoint_head = \"point_head\"\n", "head.point_head"),
+            ("[head]\ntilt_joint = \"head tilt\"\n", "head.tilt_joint"),
+            ("[head]\ntimeout_s = -1\n", "head.timeout_s"),
         ];
         for (text, field) in cases {
             let e = FetchRos1Config::from_toml(text, "t.toml").unwrap_err();

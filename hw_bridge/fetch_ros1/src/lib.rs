@@ -3,11 +3,13 @@
 //!
 //! Pure parts, tested without ROS: the topic map (`config`), image decoding (`image`),
 //! RGB/depth pairing (`pairing`), the transform tree (`tf`), message conversion
-//! (`convert`) and the safety rules (`safety`). The one ROS shell (`shell`) runs
-//! roslibrust on its own tokio runtime; `node` is the cmar node the executor runs.
+//! (`convert`), the head and torso goals (`head`) and the safety rules (`safety`). The
+//! one ROS shell (`shell`) runs roslibrust on its own tokio runtime; `node` is the cmar
+//! node the executor runs.
 
 pub mod config;
 pub mod convert;
+pub mod head;
 pub mod image;
 pub mod node;
 pub mod pairing;

@@ -1,8 +1,9 @@
 //! `FetchRos1Node`, the hardware bridge as a `cmar_node::Node` under the wall-clock
-//! executor. It publishes what the ROS shell received (camera frames, odometry, container
-//! views after an open, the safety state) and hands the shell what the graph asks of the
-//! base: velocity commands, opens and the e-stop. It keeps what perception reported of
-//! each object, so an open request can tell the skill where the container is.
+//! executor. It publishes what the ROS shell received (camera frames, odometry, joint
+//! states, container views after an open, the safety state) and hands the shell what the
+//! graph asks of the robot: velocity commands, opens, head targets and the e-stop. It
+//! keeps what perception reported of each object, so an open request can tell the skill
+//! where the container is.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -47,7 +48,9 @@ impl Node for FetchRos1Node {
             .subscribe(k.articulate())
             .subscribe(k.objects())
             .subscribe(k.estop())
+            .subscribe(k.head())
             .publish(k.odom())
+            .publish(k.joints())
             .publish(k.head_camera_frame())
             .publish(k.container_view())
             .publish(k.safety_status())
@@ -67,6 +70,11 @@ impl Node for FetchRos1Node {
                 return Err(NodeError::unexpected(key, msg));
             };
             ToRos::EStop(s.stopped.then(|| s.reason.clone()))
+        } else if key == k.head() {
+            let Msg::HeadCommand(h) = msg else {
+                return Err(NodeError::unexpected(key, msg));
+            };
+            ToRos::Head(*h)
         } else if key == k.objects() {
             let Msg::ObjectObservations(o) = msg else {
                 return Err(NodeError::unexpected(key, msg));
@@ -111,6 +119,7 @@ impl Node for FetchRos1Node {
                 Msg::Odometry(_) => self.keys.odom(),
                 Msg::ContainerView(_) => self.keys.container_view(),
                 Msg::Safety(_) => self.keys.safety_status(),
+                Msg::JointState(_) => self.keys.joints(),
                 other => {
                     return Err(NodeError::Failed(format!(
                         "the ROS shell produced a {} message",

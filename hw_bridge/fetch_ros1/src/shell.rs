@@ -1,7 +1,8 @@
 //! The ROS 1 shell: one roslibrust node on its own tokio runtime, the only code here that
 //! does I/O. Tasks, each with one job: the camera (pair RGB and depth, add intrinsics and
 //! the optical frame's pose, make a `CameraFrame`), odometry, the transform tree, the
-//! open-container action client, and the watchdog that alone publishes `/cmd_vel`.
+//! open-container action client, the head and torso action clients with `/joint_states`,
+//! and the watchdog that alone publishes `/cmd_vel`.
 //! Results go to the cmar node through a `Link`; a bad ROS message is counted and logged
 //! once per topic, never a panic.
 
@@ -11,7 +12,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use cmar_msgs::{Aabb3, ContainerView, Intrinsics, Msg, Safety};
+use cmar_msgs::{Aabb3, ContainerView, HeadCommand, Intrinsics, Msg, Safety};
 use roslibrust::ros1::{NodeHandle, Publisher, Subscriber};
 use roslibrust::RosMessageType;
 use tokio::sync::mpsc;
@@ -19,9 +20,11 @@ use tracing::{info, warn};
 
 use crate::config::{FetchRos1Config, PoseSource};
 use crate::convert;
+use crate::head::{self, HeadJoints};
 use crate::pairing::Pairer;
 use crate::ros::{
-    actionlib_msgs, cmar_msgs as ros_cmar, geometry_msgs, nav_msgs, sensor_msgs, std_msgs, tf2_msgs,
+    actionlib_msgs, cmar_msgs as ros_cmar, control_msgs, geometry_msgs, nav_msgs, sensor_msgs,
+    std_msgs, tf2_msgs,
 };
 use crate::safety::{Inputs, Watchdog};
 use crate::tf::TfTree;
@@ -30,6 +33,10 @@ use crate::tf::TfTree;
 const CHECK_EVERY: Duration = Duration::from_millis(5);
 /// How long joining the ROS master may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
+/// A torso this close to its target (m) needs no trajectory.
+const TORSO_TOLERANCE: f64 = 0.005;
+/// actionlib's GoalStatus SUCCEEDED.
+const SUCCEEDED: u8 = 3;
 
 /// Something the graph asks of the robot.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +46,8 @@ pub enum ToRos {
     /// The e-stop engaged (by whom) or released (None).
     EStop(Option<String>),
     Open(OpenRequest),
+    /// Where the head and torso should go.
+    Head(HeadCommand),
 }
 
 /// An open request with what perception knows of the container.
@@ -114,6 +123,10 @@ pub struct Counters {
     pub bad_messages: AtomicU64,
     pub twists: AtomicU64,
     pub unpaired: AtomicU64,
+    pub joint_states: AtomicU64,
+    /// Head and torso goals sent, and those that ended other than succeeded.
+    pub head_goals: AtomicU64,
+    pub head_failures: AtomicU64,
 }
 
 /// The running shell; dropping it (or `stop`) sends a zero Twist and leaves the ROS graph.
@@ -157,6 +170,7 @@ impl Shell {
             clock: Clock::new(),
             tf: Arc::new(Mutex::new(TfTree::default())),
             inputs: Arc::new(Mutex::new(Inputs::default())),
+            joints: Arc::new(Mutex::new(HeadJoints::default())),
         };
         runtime
             .block_on(tasks.clone().advertise_and_subscribe(rx))
@@ -239,6 +253,7 @@ struct Tasks {
     clock: Clock,
     tf: Arc<Mutex<TfTree>>,
     inputs: Arc<Mutex<Inputs>>,
+    joints: Arc<Mutex<HeadJoints>>,
 }
 
 /// Logs a topic's first bad message and counts every one.
@@ -337,6 +352,17 @@ impl Tasks {
         let odom = subscribe(nh, &c.pose.odom, 10).await?;
         let tf = subscribe(nh, &c.pose.tf, 50).await?;
         let tf_static = subscribe(nh, &c.pose.tf_static, 10).await?;
+        let h = &c.head;
+        let head_out = HeadActions {
+            point_goal: advertise(nh, &format!("{}/goal", h.point_head), 4).await?,
+            point_cancel: advertise(nh, &format!("{}/cancel", h.point_head), 4).await?,
+            point_result: subscribe(nh, &format!("{}/result", h.point_head), 4).await?,
+            torso_goal: advertise(nh, &format!("{}/goal", h.torso), 4).await?,
+            torso_cancel: advertise(nh, &format!("{}/cancel", h.torso), 4).await?,
+            torso_result: subscribe(nh, &format!("{}/result", h.torso), 4).await?,
+        };
+        let joint_states = subscribe(nh, &h.joint_states, 20).await?;
+        let (head_tx, head_rx) = mpsc::unbounded_channel();
         info!(master = %c.ros.master, "ROS shell up as /{}", c.ros.node_name);
 
         tokio::spawn(self.clone().watchdog(twist));
@@ -344,9 +370,11 @@ impl Tasks {
         tokio::spawn(self.clone().transforms(tf_static, c.pose.tf_static.clone()));
         tokio::spawn(self.clone().odometry(odom));
         tokio::spawn(self.clone().camera(rgb, depth, rgb_info, depth_info));
+        tokio::spawn(self.clone().joint_states(joint_states));
+        tokio::spawn(self.clone().head(head_rx, head_out));
         tokio::spawn(
             self.clone()
-                .requests(rx, open_goal, open_cancel, open_result),
+                .requests(rx, head_tx, open_goal, open_cancel, open_result),
         );
         Ok(())
     }
@@ -558,6 +586,7 @@ impl Tasks {
     async fn requests(
         self,
         mut rx: mpsc::UnboundedReceiver<ToRos>,
+        head: mpsc::UnboundedSender<HeadCommand>,
         goal: Publisher<ros_cmar::OpenContainerActionGoal>,
         cancel: Publisher<actionlib_msgs::GoalID>,
         mut result: Subscriber<ros_cmar::OpenContainerActionResult>,
@@ -577,6 +606,10 @@ impl Tasks {
                     }
                     Some(ToRos::EStop(by)) => {
                         lock(&self.inputs).estop = by;
+                    }
+                    Some(ToRos::Head(cmd)) => {
+                        // The head task lives as long as this one.
+                        let _ = head.send(cmd);
                     }
                     Some(ToRos::Open(req)) => {
                         goals += 1;
@@ -630,6 +663,145 @@ impl Tasks {
         }
     }
 
+    /// `/joint_states` to cmar's `JointState`, at most `head.joint_states_rate_hz`.
+    async fn joint_states(self, mut sub: Subscriber<sensor_msgs::JointState>) {
+        let c = self.config.head.clone();
+        let mut bad = BadLog::new(&self.counters);
+        let every = 1.0 / c.joint_states_rate_hz;
+        let mut last_sent = f64::NEG_INFINITY;
+        while let Some(got) = bad.take(sub.next().await, &c.joint_states) {
+            let Some(msg) = got else {
+                continue;
+            };
+            let state = {
+                let mut joints = lock(&self.joints);
+                match joints.update(&msg, &c) {
+                    Ok(true) => joints.state(self.clock.stamp(&msg.header)),
+                    Ok(false) => None,
+                    Err(e) => {
+                        bad.bad(&c.joint_states, &e);
+                        None
+                    }
+                }
+            };
+            let now = self.clock.now();
+            if let Some(state) = state {
+                if now - last_sent >= every {
+                    last_sent = now;
+                    self.counters.joint_states.fetch_add(1, Ordering::Relaxed);
+                    self.link.push(Msg::JointState(state));
+                }
+            }
+        }
+    }
+
+    /// Head commands from the graph as goals of the head and torso controllers: the torso
+    /// first when it must move (the head's aim depends on its height), then the head.
+    /// A newer command replaces an older one (the controllers preempt); a goal that ends
+    /// other than succeeded, or not within `head.timeout_s`, is logged and counted: the
+    /// joint states, not the results, tell actuation where the head is.
+    async fn head(self, mut rx: mpsc::UnboundedReceiver<HeadCommand>, mut out: HeadActions) {
+        let c = self.config.head.clone();
+        let frame = self.config.pose.base_frame.clone();
+        let mut bad = BadLog::new(&self.counters);
+        let mut last: Option<HeadCommand> = None;
+        let mut goals = 0u64;
+        // The torso goal in flight and the head command that waits for it.
+        let mut torso_wait: Option<(String, HeadCommand, f64)> = None;
+        let mut head_wait: Option<(String, f64)> = None;
+        let mut sweep = tokio::time::interval(Duration::from_millis(100));
+        loop {
+            let aim = tokio::select! {
+                r = rx.recv() => {
+                    let Some(cmd) = r else { return };
+                    let cmd = cmd.clamped();
+                    if last == Some(cmd) {
+                        continue;
+                    }
+                    last = Some(cmd);
+                    let torso_now = lock(&self.joints).torso();
+                    let needs_torso = torso_now.is_none_or(|t| (t - cmd.torso).abs() > TORSO_TOLERANCE);
+                    if needs_torso {
+                        goals += 1;
+                        let id = format!("cmar-torso-{goals}");
+                        let goal = head::torso_goal(&id, torso_now.unwrap_or(0.0), cmd.torso, &c, convert::unix_now());
+                        self.counters.head_goals.fetch_add(1, Ordering::Relaxed);
+                        if let Err(e) = out.torso_goal.publish(&goal).await {
+                            warn!("sending the torso goal: {e}");
+                            Some(cmd)
+                        } else {
+                            torso_wait = Some((id, cmd, self.clock.now() + c.timeout_s));
+                            None
+                        }
+                    } else {
+                        torso_wait = None;
+                        Some(cmd)
+                    }
+                },
+                m = out.torso_result.next() => {
+                    let Some(got) = bad.take(m, &c.torso) else { return };
+                    let Some(r) = got else { continue };
+                    match &torso_wait {
+                        Some((id, cmd, _)) if *id == r.status.goal_id.id => {
+                            if r.status.status != SUCCEEDED || r.result.error_code != 0 {
+                                self.counters.head_failures.fetch_add(1, Ordering::Relaxed);
+                                warn!(status = r.status.status, code = r.result.error_code, "the torso goal failed: {} {}", r.status.text, r.result.error_string);
+                            }
+                            let cmd = *cmd;
+                            torso_wait = None;
+                            Some(cmd)
+                        }
+                        _ => None,
+                    }
+                },
+                m = out.point_result.next() => {
+                    let Some(got) = bad.take(m, &c.point_head) else { return };
+                    let Some(r) = got else { continue };
+                    if head_wait.as_ref().is_some_and(|(id, _)| *id == r.status.goal_id.id) {
+                        if r.status.status != SUCCEEDED {
+                            self.counters.head_failures.fetch_add(1, Ordering::Relaxed);
+                            warn!(status = r.status.status, "the head goal failed: {}", r.status.text);
+                        }
+                        head_wait = None;
+                    }
+                    None
+                },
+                _ = sweep.tick() => {
+                    let now = self.clock.now();
+                    let mut aim = None;
+                    if let Some((id, cmd, deadline)) = torso_wait.clone() {
+                        if deadline < now {
+                            warn!("the torso goal had no result in {} s: cancelled, the head goes on", c.timeout_s);
+                            self.counters.head_failures.fetch_add(1, Ordering::Relaxed);
+                            let _ = out.torso_cancel.publish(&actionlib_msgs::GoalID { id, ..Default::default() }).await;
+                            torso_wait = None;
+                            aim = Some(cmd);
+                        }
+                    }
+                    if let Some((id, deadline)) = head_wait.clone() {
+                        if deadline < now {
+                            warn!("the head goal had no result in {} s: cancelled", c.timeout_s);
+                            self.counters.head_failures.fetch_add(1, Ordering::Relaxed);
+                            let _ = out.point_cancel.publish(&actionlib_msgs::GoalID { id, ..Default::default() }).await;
+                            head_wait = None;
+                        }
+                    }
+                    aim
+                },
+            };
+            if let Some(cmd) = aim {
+                goals += 1;
+                let id = format!("cmar-head-{goals}");
+                let goal = head::point_head_goal(&id, &cmd, &c, &frame, convert::unix_now());
+                self.counters.head_goals.fetch_add(1, Ordering::Relaxed);
+                match out.point_goal.publish(&goal).await {
+                    Ok(()) => head_wait = Some((id, self.clock.now() + c.timeout_s)),
+                    Err(e) => warn!("sending the head goal: {e}"),
+                }
+            }
+        }
+    }
+
     /// Reports an open's outcome: a container view saying whether it is open. What is
     /// inside comes from the camera and the detector, not from here.
     fn opened(&self, instance: u32, opened: bool) {
@@ -640,6 +812,16 @@ impl Tasks {
             objects: Vec::new(),
         }));
     }
+}
+
+/// The head and torso controllers' action topics.
+struct HeadActions {
+    point_goal: Publisher<control_msgs::PointHeadActionGoal>,
+    point_cancel: Publisher<actionlib_msgs::GoalID>,
+    point_result: Subscriber<control_msgs::PointHeadActionResult>,
+    torso_goal: Publisher<control_msgs::FollowJointTrajectoryActionGoal>,
+    torso_cancel: Publisher<actionlib_msgs::GoalID>,
+    torso_result: Subscriber<control_msgs::FollowJointTrajectoryActionResult>,
 }
 
 fn open_goal(id: &str, req: &OpenRequest) -> ros_cmar::OpenContainerActionGoal {
