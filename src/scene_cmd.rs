@@ -57,6 +57,19 @@ pub enum EpisodesCommand {
         after_help = "Example: cmar episodes gen --task nts --level 2 --houses test --out /tmp/episodes"
     )]
     Gen(EpisodesGenArgs),
+    /// Check that each episode's target can be seen: a scripted visit (reach its
+    /// container, open it, look with head and torso) under the simulator's own rules.
+    #[command(after_help = "Example: cmar episodes check /tmp/episodes")]
+    Check(EpisodesCheckArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct EpisodesCheckArgs {
+    /// Episode files, or directories of them (*.json).
+    #[arg(required = true)]
+    pub paths: Vec<PathBuf>,
+    #[arg(long, default_value = "config/cmar.toml")]
+    pub params: PathBuf,
 }
 
 #[derive(clap::Args, Debug)]
@@ -170,7 +183,10 @@ pub fn run(cmd: &SceneCommand) -> Result<()> {
 }
 
 pub fn run_episodes(cmd: &EpisodesCommand) -> Result<()> {
-    let EpisodesCommand::Gen(args) = cmd;
+    let args = match cmd {
+        EpisodesCommand::Gen(args) => args,
+        EpisodesCommand::Check(args) => return check_episodes(args),
+    };
     let params = cmar_harness::net::load_params(&args.params)?;
     let model = PlacementModel::procthor()?;
     let houses = cmar_harness::houses::resolve(&args.houses, &params)?;
@@ -207,6 +223,45 @@ pub fn run_episodes(cmd: &EpisodesCommand) -> Result<()> {
             relocations.1,
             100.0 * relocations.0 as f64 / relocations.1 as f64
         );
+    }
+    Ok(())
+}
+
+/// `cmar episodes check`: every file's findability; fails when one is unfindable.
+fn check_episodes(args: &EpisodesCheckArgs) -> Result<()> {
+    let params = cmar_harness::net::load_params(&args.params)?;
+    let mut files = Vec::new();
+    for p in &args.paths {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("reading {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "json"))
+                .collect();
+            found.sort();
+            files.extend(found);
+        } else {
+            files.push(p.clone());
+        }
+    }
+    let mut unfindable = 0;
+    for f in &files {
+        let ep = cmar_sim::Episode::load(f)?;
+        match cmar_sim::findable::check(&ep, &params) {
+            Ok(found) => println!("ok {}: {} {}", f.display(), found.instance, found.how),
+            Err(e) => {
+                unfindable += 1;
+                println!("UNFINDABLE {}: {e}", f.display());
+            }
+        }
+    }
+    println!(
+        "{} of {} episodes findable",
+        files.len() - unfindable,
+        files.len()
+    );
+    if unfindable > 0 {
+        anyhow::bail!("{unfindable} unfindable episodes");
     }
     Ok(())
 }

@@ -464,19 +464,7 @@ mod tests {
             house: "h".into(),
             label: format!("h #{seed}"),
             level: None,
-            episode: cmar_sim::Episode {
-                scene: fixture.clone(),
-                start: Pose2::default(),
-                target: "mug".into(),
-                seed,
-                task: cmar_sim::Task::Ios,
-                level: None,
-                prior: None,
-                change: None,
-                shortest_path: None,
-                instruction: None,
-                accept: Vec::new(),
-            },
+            episode: cmar_sim::Episode::new(fixture.clone(), Pose2::default(), "mug", seed),
         };
         let done = TaskState::Done { instance: Some(1) };
         // 1: found, path 10 m for a shortest 5 m: SPL 0.5, OI 2.

@@ -177,6 +177,23 @@ impl Episode {
         }
     }
 
+    /// An IOS episode as given: no prior, no change, no instruction, no path yet.
+    pub fn new(scene: Scene, start: Pose2, target: &str, seed: u64) -> Self {
+        Self {
+            scene,
+            start,
+            target: target.to_string(),
+            seed,
+            task: Task::Ios,
+            level: None,
+            prior: None,
+            change: None,
+            shortest_path: None,
+            instruction: None,
+            accept: Vec::new(),
+        }
+    }
+
     /// An IOS episode: a start drawn from `seed` at a random collision-free location,
     /// with a random yaw, in a room that holds no instance of `target`, from which a
     /// target is reachable.
@@ -241,19 +258,7 @@ impl Episode {
                 .free_cell_near(p)
                 .is_some_and(|c| reaching[c.1 * grid.width + c.0]);
             if reachable {
-                return Ok(Self {
-                    scene,
-                    start,
-                    target: target.to_string(),
-                    seed,
-                    task: Task::Ios,
-                    level: None,
-                    prior: None,
-                    change: None,
-                    shortest_path: None,
-                    instruction: None,
-                    accept: Vec::new(),
-                });
+                return Ok(Self::new(scene, start, target, seed));
             }
         }
         Err(EpisodeError::NoStart(target.to_string()))

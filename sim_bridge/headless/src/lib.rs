@@ -5,6 +5,7 @@
 
 pub mod camera;
 pub mod episode;
+pub mod findable;
 pub mod font;
 pub mod gen;
 pub mod geom2;

@@ -3,6 +3,7 @@
 
 mod camera_tests;
 mod episode_tests;
+mod findable_tests;
 mod gen_tests;
 mod independence_tests;
 mod node_tests;

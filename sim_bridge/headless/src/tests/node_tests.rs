@@ -2,7 +2,7 @@ use cmar_msgs::{CmdVel, Keys, Msg, Pose2, SimControl, SimReply};
 use cmar_node::lockstep::StepOutcome;
 use cmar_node::{Ctx, Input, Lockstep, Node, NodeError, NodeSpec, Params, Role};
 
-use crate::episode::{Episode, Task};
+use crate::episode::Episode;
 use crate::geom2::wrap_angle;
 use crate::node::SimNode;
 
@@ -32,19 +32,7 @@ fn hallway_episode() -> Episode {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
-    Episode {
-        scene,
-        start: Pose2::new(1.0, 5.6, 0.0),
-        target: "mug".into(),
-        seed: 0,
-        task: Task::Ios,
-        level: None,
-        prior: None,
-        change: None,
-        shortest_path: None,
-        instruction: None,
-        accept: Vec::new(),
-    }
+    Episode::new(scene, Pose2::new(1.0, 5.6, 0.0), "mug", 0)
 }
 
 fn lockstep(params: &Params, episode: Option<Episode>, cmd: CmdVel) -> (Lockstep, Keys) {
