@@ -68,6 +68,11 @@ enum Command {
     #[command(subcommand)]
     #[command(after_help = "Example: cmar eval rooms --houses test")]
     Eval(eval_cmd::EvalCommand),
+    /// The deployment's certificates: a CA, and one certificate per identity (robot,
+    /// laptop, gateway) for zenoh's TLS with mutual authentication.
+    #[command(subcommand)]
+    #[command(after_help = "Example: cmar certs issue laptop --dir certs")]
+    Certs(cmar_harness::certs::CertsCommand),
     /// Benchmarks.
     #[command(subcommand)]
     #[command(after_help = "Example: cmar bench ios --houses train --episodes 5")]
@@ -151,6 +156,7 @@ fn main() -> ExitCode {
         Command::Scene(cmd) => scene_cmd::run(&cmd),
         Command::Episodes(cmd) => scene_cmd::run_episodes(&cmd),
         Command::Eval(cmd) => eval_cmd::run(&cmd),
+        Command::Certs(cmd) => cmar_harness::certs::run(&cmd),
         Command::Bench(BenchCommand::Transport(args)) => bench_transport::run(&args),
         Command::Bench(BenchCommand::Ios(args)) => bench::run(cmar_sim::Task::Ios, &args),
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),

@@ -60,11 +60,7 @@ fn an_episode_through_roscore_and_the_emulator_finds_the_target_as_the_headless_
     let (target, seed) = ("remote", 3);
     let episode = Episode::ios(scene, target, seed, &params.fetch).expect("episode");
     let (headless, _) = run_lockstep(&params, &episode, "greedy", None, false).expect("headless");
-    let net = NetArgs {
-        params: "config/cmar.toml".into(),
-        zenoh_dir: "config/zenoh".into(),
-        endpoint: None,
-    };
+    let net = NetArgs::plain("config/cmar.toml".into(), "config/zenoh".into());
     let options = RosEpisodeOptions {
         planner: "greedy".into(),
         python,

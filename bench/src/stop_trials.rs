@@ -126,9 +126,8 @@ pub fn run(config: &FetchRos1Config, twists: &Twists, trials: usize) -> Result<S
     let keys = Keys::new(robot)?;
     let endpoint = format!("tcp/127.0.0.1:{}", net::free_port()?);
     let net = NetArgs {
-        params: "config/cmar.toml".into(),
-        zenoh_dir: "config/zenoh".into(),
         endpoint: Some(endpoint.clone()),
+        ..NetArgs::plain("config/cmar.toml".into(), "config/zenoh".into())
     };
     let mut router = Some(net::open_router(&net)?);
     let (mut shell, link) = Shell::start(config.clone())?;

@@ -176,11 +176,12 @@ pub fn start_all(
 ) -> Result<Vec<NodeHandle>> {
     let mut handles = Vec::new();
     for node in nodes.into_iter().rev() {
+        let config = crate::net::node_config(net, &node.spec().name)?;
         handles.push(run_node(
             node,
             graph.clone(),
             keys.clone(),
-            crate::net::peer_config(net)?,
+            config,
             options.clone(),
             stop.clone(),
         )?);

@@ -1,9 +1,12 @@
 //! Running the robot graph: which nodes make it (`graphs`), one episode under the
 //! lockstep or the zenoh executor with its metrics (`episode`), the pybullet bridge as a
 //! child process (`pybullet`), the LLM gateway peer (`llm_gateway`), the zenoh configs a
-//! process uses (`net`), and the house sets and instruction table the commands read.
+//! process uses (`net`), the secure deployment's certificates (`certs`) and TLS and
+//! access-control settings (`secure`), and the house sets and instruction table the
+//! commands read.
 //! The layers depend one way: `net` ← `llm_gateway` ← `graphs` ← `episode` ← `pybullet`.
 
+pub mod certs;
 pub mod episode;
 pub mod graphs;
 pub mod hardware;
@@ -12,6 +15,7 @@ pub mod instructions;
 pub mod llm_gateway;
 pub mod net;
 pub mod pybullet;
+pub mod secure;
 pub mod sim_ros;
 pub mod sim_ros_head;
 

@@ -20,9 +20,51 @@ pub struct NetArgs {
     /// Zenoh configuration directory (router.json5, robot-peer.json5, edge-peer.json5).
     #[arg(long, default_value = "config/zenoh")]
     pub zenoh_dir: PathBuf,
-    /// Router endpoint, replacing the configured one (e.g. tcp/127.0.0.1:7447).
+    /// Router endpoint, replacing the configured one (e.g. tcp/127.0.0.1:7447, or
+    /// tls/robot.local:7447 with --certs).
     #[arg(long)]
     pub endpoint: Option<String>,
+    /// Directory of `cmar certs` files: zenoh over TLS with mutual authentication as
+    /// --identity, and on the router the deployment's access-control rules.
+    #[arg(long)]
+    pub certs: Option<PathBuf>,
+    /// This process's identity among --certs: robot, laptop or gateway.
+    #[arg(long, default_value = "robot")]
+    pub identity: String,
+}
+
+impl NetArgs {
+    /// The configs in `zenoh_dir`, `endpoint` unset, no certificates.
+    pub fn plain(params: PathBuf, zenoh_dir: PathBuf) -> Self {
+        Self {
+            params,
+            zenoh_dir,
+            endpoint: None,
+            certs: None,
+            identity: crate::secure::ROBOT.into(),
+        }
+    }
+
+    /// TLS (and for a router the access-control rules) when --certs is given.
+    fn secure(&self, mut c: zenoh::Config, router: bool) -> Result<zenoh::Config> {
+        let Some(dir) = &self.certs else {
+            return Ok(c);
+        };
+        crate::secure::insert(
+            &mut c,
+            "transport/link/tls",
+            &crate::secure::tls(dir, &self.identity)?,
+        )?;
+        if router {
+            let robot = load_params(&self.params)?.robot.id;
+            crate::secure::insert(
+                &mut c,
+                "access_control",
+                &crate::secure::access_control(&robot),
+            )?;
+        }
+        Ok(c)
+    }
 }
 
 pub fn load_params(path: &Path) -> Result<Params> {
@@ -37,24 +79,43 @@ fn endpoint_override(key: &str, endpoint: &Option<String>) -> Vec<(String, Strin
 }
 
 pub fn router_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("router.json5"),
-        &endpoint_override("listen/endpoints", &net.endpoint),
-    )?)
+    net.secure(
+        load_zenoh_config(
+            &net.zenoh_dir.join("router.json5"),
+            &endpoint_override("listen/endpoints", &net.endpoint),
+        )?,
+        true,
+    )
 }
 
 pub fn peer_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("robot-peer.json5"),
-        &endpoint_override("connect/endpoints", &net.endpoint),
-    )?)
+    net.secure(
+        load_zenoh_config(
+            &net.zenoh_dir.join("robot-peer.json5"),
+            &endpoint_override("connect/endpoints", &net.endpoint),
+        )?,
+        false,
+    )
+}
+
+/// A node's robot-peer config; with --certs the node connects as its deployment
+/// identity (`secure::identity_of`), whatever --identity says.
+pub fn node_config(net: &NetArgs, node: &str) -> Result<zenoh::Config> {
+    let net = NetArgs {
+        identity: crate::secure::identity_of(node).into(),
+        ..net.clone()
+    };
+    peer_config(&net)
 }
 
 pub fn edge_config(net: &NetArgs) -> Result<zenoh::Config> {
-    Ok(load_zenoh_config(
-        &net.zenoh_dir.join("edge-peer.json5"),
-        &endpoint_override("connect/endpoints", &net.endpoint),
-    )?)
+    net.secure(
+        load_zenoh_config(
+            &net.zenoh_dir.join("edge-peer.json5"),
+            &endpoint_override("connect/endpoints", &net.endpoint),
+        )?,
+        false,
+    )
 }
 
 pub fn open_router(net: &NetArgs) -> Result<zenoh::Session> {
