@@ -150,6 +150,33 @@ fn golden() -> Vec<(&'static str, Stamped)> {
             ),
         ),
         (
+            "head_command",
+            stamped(
+                12,
+                2,
+                "actuation",
+                Msg::HeadCommand(HeadCommand {
+                    pan: 0.25,
+                    tilt: -0.35,
+                    torso: 0.125,
+                }),
+            ),
+        ),
+        (
+            "joint_state",
+            stamped(
+                12,
+                9,
+                "sim",
+                Msg::JointState(JointState {
+                    stamp: 1.2,
+                    pan: 0.25,
+                    tilt: 0.5,
+                    torso: 0.0625,
+                }),
+            ),
+        ),
+        (
             "cmd_vel",
             stamped(
                 11,

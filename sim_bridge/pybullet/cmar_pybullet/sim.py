@@ -1,7 +1,8 @@
 """The bridge's node logic, transport-free: the headless `SimNode` (`node.rs`) over the
 pybullet world. It applies actuation's commands of tick k-1 at tick k, publishes odometry
-every tick, a camera frame by the render rule (after 0.25 m or 10° of motion, or when
-something was opened) followed by its ground-truth detections (`detections.py`),
+every tick with the head's joint states, a camera frame by the render rule (after 0.25 m
+or 10° of motion, when something was opened, or when the head came to rest somewhere
+new) followed by its ground-truth detections (`detections.py`),
 container views when an inspection shows something new, and the task request at tick 0;
 it serves `sim/control` and `sim/ground_truth` and freezes the ground truth when a
 terminal task status arrives. `on_tick` returns `(key, schema, body)` outputs in
@@ -26,6 +27,50 @@ log = logging.getLogger("cmar.pybullet")
 
 NODE_NAME = "sim"
 REACH_FACING_DEG = 60.0
+# The Fetch's head and torso ranges (`types.rs`): rad, tilt positive down; metres.
+HEAD_PAN_LIMIT = 1.57
+HEAD_TILT_MIN = -0.76
+HEAD_TILT_MAX = 1.45
+TORSO_MAX = 0.386
+
+
+def clamped_head(cmd):
+    """A head command clamped into the joints' ranges (`HeadCommand::clamped`)."""
+    return {
+        "pan": min(max(cmd["pan"], -HEAD_PAN_LIMIT), HEAD_PAN_LIMIT),
+        "tilt": min(max(cmd["tilt"], HEAD_TILT_MIN), HEAD_TILT_MAX),
+        "torso": min(max(cmd["torso"], 0.0), TORSO_MAX),
+    }
+
+
+def _toward(a, b, step):
+    d = b - a
+    return b if abs(d) <= step else a + math.copysign(step, d)
+
+
+class Head:
+    """The head's pan and tilt and the torso lift (`head.rs`): each joint moves toward its
+    clamped target at its speed limit, one tick at a time."""
+
+    def __init__(self, rest, head_speed, torso_speed):
+        self.now = dict(rest)
+        self.goal = dict(rest)
+        self.head_speed = head_speed
+        self.torso_speed = torso_speed
+
+    def command(self, goal):
+        self.goal = clamped_head(goal)
+
+    def settled(self):
+        return self.now == self.goal
+
+    def step(self, dt):
+        """Moves the joints for `dt` seconds; returns whether any moved."""
+        before = dict(self.now)
+        for j in ("pan", "tilt"):
+            self.now[j] = _toward(self.now[j], self.goal[j], self.head_speed * dt)
+        self.now["torso"] = _toward(self.now["torso"], self.goal["torso"], self.torso_speed * dt)
+        return before != self.now
 
 
 class Keys:
@@ -41,6 +86,8 @@ class Keys:
         self.detections = f"{r}/sensors/head_camera/detections"
         self.container_view = f"{r}/sensors/container_view"
         self.task_request = f"{r}/task/request"
+        self.joints = f"{r}/sensors/joints"
+        self.head = f"{r}/actuation/head"
         self.cmd_vel = f"{r}/actuation/cmd_vel"
         self.articulate = f"{r}/actuation/articulate"
         self.task_status = f"{r}/task/status"
@@ -56,13 +103,15 @@ class Keys:
         return f"{self.root}/alive/{node}"
 
     def subscribes(self):
-        return [self.cmd_vel, self.articulate, self.task_status]
+        return [self.cmd_vel, self.articulate, self.head, self.task_status]
 
     def publishes(self):
-        return [self.odom, self.frame, self.detections, self.container_view, self.task_request]
+        return [self.joints, self.odom, self.frame, self.detections, self.container_view, self.task_request]
 
     def schema_of(self, key):
         return {
+            self.joints: "JointState",
+            self.head: "HeadCommand",
             self.odom: "Odometry",
             self.frame: "CameraFrame",
             self.detections: "Detections",
@@ -93,6 +142,10 @@ class Run:
         self.render_seconds = 0.0
         self.cmd = {"linear": 0.0, "angular": 0.0}
         self.articulate = []
+        rest = {"pan": 0.0, "tilt": math.radians(params["camera"]["tilt_deg"]), "torso": 0.0}
+        self.head = Head(rest, fetch.get("head_speed", 1.57), fetch.get("torso_speed", 0.1))
+        self.head_cmd = None
+        self.last_frame_joints = dict(rest)
         self.geometry_stale = False
         self.shortest_path = navgrid.shortest_path(scene, episode.start, self.targets, fetch["radius"], fetch["reach"])
         self.shown = {}
@@ -218,6 +271,11 @@ class SimCore:
                 raise ValueError(f"cmd_vel must be finite, got {body}")
             if self.run is not None:
                 self.run.cmd = body
+        elif key == k.head and schema == "HeadCommand":
+            if not all(math.isfinite(body[j]) for j in ("pan", "tilt", "torso")):
+                raise ValueError(f"head command must be finite, got {body}")
+            if self.run is not None:
+                self.run.head_cmd = body
         elif key == k.articulate and schema == "Articulate":
             if self.run is not None:
                 self.run.articulate.append((body["instance"], body["action"][0]))
@@ -259,19 +317,32 @@ class SimCore:
             w.step(cmd)
             run.physics.fetch.place(w.pose)
             run.physics.fetch.roll_wheels(w.linear, w.angular, params["sim"]["dt"])
+            if run.head_cmd is not None:
+                run.head.command(run.head_cmd)
         else:
             run.articulate = []
             run.cmd = {"linear": 0.0, "angular": 0.0}
+        run.head_cmd = None
+        # The head holds its target: a joint without new commands stays where it is.
+        head_moved = run.head.step(params["sim"]["dt"] if tick > 0 else 0.0)
+        joints = dict(run.head.now)
+        if head_moved:
+            run.physics.fetch.set_joint("head_pan_joint", joints["pan"])
+            run.physics.fetch.set_joint("head_tilt_joint", joints["tilt"])
+            run.physics.fetch.set_joint("torso_lift_joint", joints["torso"])
         x, y, yaw = w.pose
         out.append((k.odom, "Odometry", {"stamp": stamp, "pose": {"x": x, "y": y, "yaw": yaw}, "linear": w.linear, "angular": w.angular}))
         if tick == 0:
             out.append((k.task_request, "TaskRequest", run.task_request))
+        out.append((k.joints, "JointState", {"stamp": stamp, **joints}))
         last = run.last_frame
         due = (
             last is None
             or math.hypot(last[0] - x, last[1] - y) >= cam["render_every_m"]
             or abs(math.degrees(wrap_angle(yaw - last[2]))) >= cam["render_every_deg"]
             or run.geometry_stale
+            # A head that has just come to rest somewhere new: the look it was sent for.
+            or (head_moved and run.head.settled() and joints != run.last_frame_joints)
         )
         if due:
             t0 = time.perf_counter()
@@ -282,6 +353,7 @@ class SimCore:
             frame = {"seq": run.frame_seq, "stamp": stamp, **fields}
             run.frame_seq += 1
             run.last_frame = w.pose
+            run.last_frame_joints = joints
             for iid in seen_instances(frame, cam["seen_min_pixels"], cam["seen_max_depth"]):
                 e = w.ids.entity(iid)
                 if e is not None and e[0] == "object":

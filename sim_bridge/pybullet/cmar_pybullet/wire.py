@@ -104,6 +104,8 @@ SCHEMAS: dict[str, Any] = {
         ),
     ),
     "CmdVel": struct_(("linear", "f64"), ("angular", "f64")),
+    "HeadCommand": struct_(("pan", "f64"), ("tilt", "f64"), ("torso", "f64")),
+    "JointState": struct_(("stamp", "f64"), ("pan", "f64"), ("tilt", "f64"), ("torso", "f64")),
     "Articulate": struct_(("instance", "u32"), ("action", ARTICULATE_ACTION)),
     "TaskRequest": struct_(
         ("task", enum(("Ios", None), ("Nts", None), ("Tr", None))),

@@ -100,6 +100,8 @@ CASES = [
             "counts": [("cmar/fetch/sensors/head_camera/frame", 1), ("cmar/fetch/sensors/odom", 1)],
         },
     ),
+    ("head_command", "HeadCommand", 12, 2, "actuation", {"pan": 0.25, "tilt": -0.35, "torso": 0.125}),
+    ("joint_state", "JointState", 12, 9, "sim", {"stamp": 1.2, "pan": 0.25, "tilt": 0.5, "torso": 0.0625}),
     ("cmd_vel", "CmdVel", 11, 4, "actuation", {"linear": 0.5, "angular": -1.25}),
     ("articulate", "Articulate", 20, 1, "actuation", {"instance": 40, "action": ("Open", None)}),
     (

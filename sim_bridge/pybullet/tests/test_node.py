@@ -110,7 +110,7 @@ def test_the_tick_protocol_matches_the_zenoh_executor(net, house):
     done = tick0[-1][1]
     assert done["tick"] == 0 and done["seq"] == 0 and done["body"]["node"] == "sim"
     counts = dict(done["body"]["counts"])
-    assert counts == {k.frame: 1, k.detections: 1, k.odom: 1, k.task_request: 1}
+    assert counts == {k.frame: 1, k.detections: 1, k.odom: 1, k.task_request: 1, k.joints: 1}
     assert list(done["body"]["counts"]) == sorted(done["body"]["counts"])
     assert all(m["tick"] == 0 and m["source"] == "sim" for _, m in tick0)
     # Tick 1 waits for actuation's TickDone(0) and the cmd_vel it counts, in any order.

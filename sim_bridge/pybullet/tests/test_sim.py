@@ -297,3 +297,38 @@ def test_an_instruction_episode_announces_the_instruction_and_accepts_any_listed
         Episode(dict(d, accept="milk"))
     with pytest.raises(SceneError):
         Episode(dict(d, instruction=3))
+
+
+def test_the_head_moves_at_its_speed_limits_poses_the_camera_and_frames_the_look(core, params):
+    def step():
+        out, _ = core.on_tick()
+        return outputs_by_schema(out)
+
+    first = step()
+    rest = first["JointState"][0]
+    assert rest["tilt"] == pytest.approx(math.radians(params["camera"]["tilt_deg"]))
+    _, q0 = core.run.physics.fetch.camera_link_pose()
+    # Tilt up past the joint's range: clamped to -0.76 rad, at 1.57 rad/s.
+    core.on_input(core.keys.head, "HeadCommand", {"pan": 0.0, "tilt": -2.0, "torso": 0.2})
+    dt = params["sim"]["dt"]
+    ticks, frames_while_moving = 0, 0
+    while True:
+        got = step()
+        ticks += 1
+        j = got["JointState"][0]
+        if j["tilt"] == -0.76 and j["torso"] == pytest.approx(0.2):
+            assert "CameraFrame" in got, "no frame when the head came to rest"
+            break
+        frames_while_moving += "CameraFrame" in got
+        assert ticks < 40, f"the head never settled: {j}"
+    # The torso is the slow joint: 0.2 m at 0.1 m/s, 20 ticks of 0.1 s.
+    assert ticks == round(0.2 / (params["fetch"].get("torso_speed", 0.1) * dt))
+    assert frames_while_moving == 0
+    pos, q1 = core.run.physics.fetch.camera_link_pose()
+    # The camera rose with the torso and looks up now: its x axis points above the horizon.
+    m = p.getMatrixFromQuaternion(q1)
+    assert m[6] > 0.5, "the camera's forward axis does not point up"
+    assert 1.2 < pos[2] < 1.4
+    bad = {"pan": float("nan"), "tilt": 0.0, "torso": 0.0}
+    with pytest.raises(ValueError):
+        core.on_input(core.keys.head, "HeadCommand", bad)
