@@ -43,6 +43,17 @@ enum Command {
     /// Engage (or release) the hardware bridge's e-stop: the base stops until released.
     #[command(after_help = "Example: cmar estop --robot fetch --endpoint tcp/robot.local:7447")]
     Estop(deploy::EstopArgs),
+    /// A robot and a laptop from one deployment file: `robot` on the robot (router,
+    /// hardware bridge, perception, mapping, actuation), `laptop` on the laptop (planner).
+    #[command(subcommand)]
+    #[command(after_help = "Example: cmar deploy robot --config config/deploy/fetch.toml")]
+    Deploy(cmar_harness::roles::DeployCommand),
+    /// Send a deployed robot a task and follow it to its end.
+    #[command(after_help = "Example: cmar task find the remote --config config/deploy/fetch.toml")]
+    Task(cmar_harness::operator::TaskArgs),
+    /// Which of a deployment's nodes are alive, the task and the base's safety status.
+    #[command(after_help = "Example: cmar status --config config/deploy/fetch.toml")]
+    Status(cmar_harness::operator::StatusArgs),
     /// The headless simulator behind the Fetch's ROS 1 topics, for `cmar up --bridge
     /// fetch-ros1` without a robot; ground truth on zenoh under `sim/**`.
     #[command(
@@ -151,6 +162,9 @@ fn main() -> ExitCode {
         Command::Peer(args) => deploy::peer(&args),
         Command::Up(args) => deploy::up(&args),
         Command::Estop(args) => deploy::estop(&args),
+        Command::Deploy(cmd) => cmar_harness::roles::run(&cmd),
+        Command::Task(args) => cmar_harness::operator::task(&args),
+        Command::Status(args) => cmar_harness::operator::status(&args),
         Command::SimRos(args) => cmar_harness::sim_ros::run(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scene(cmd) => scene_cmd::run(&cmd),

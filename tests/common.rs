@@ -61,3 +61,32 @@ pub fn eventually(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     }
     f()
 }
+
+/// The venv's Python when `roscore` and the venv are both there; else None, after saying
+/// why. Under `CI=true` both must be there (`scripts/setup.sh` installs them).
+pub fn ros_and_venv_python() -> Option<PathBuf> {
+    // An absolute `$CMAR_VENV` stays as it is; the default is under the repo root.
+    let python = repo().join(cmar_harness::pybullet::venv_python());
+    let ci = std::env::var("CI").as_deref() == Ok("true");
+    if !cmar_fetch_ros1::rosmaster::available() {
+        assert!(
+            !ci,
+            "CI=true but roscore is not installed: scripts/setup.sh installs ros-core as root"
+        );
+        eprintln!("SKIPPED: roscore is not on the PATH (apt-get install ros-core)");
+        return None;
+    }
+    if !python.is_file() {
+        assert!(
+            !ci,
+            "CI=true but {} is missing: scripts/setup.sh makes the venv",
+            python.display()
+        );
+        eprintln!(
+            "SKIPPED: {} is missing (run scripts/setup.sh)",
+            python.display()
+        );
+        return None;
+    }
+    Some(python)
+}

@@ -11,8 +11,6 @@
 
 mod common;
 
-use std::path::PathBuf;
-
 use cmar_bench::sim_ros::agrees;
 use cmar_harness::episode::run_lockstep;
 use cmar_harness::sim_ros::{run_episode, RosEpisodeOptions};
@@ -20,36 +18,11 @@ use cmar_harness::NetArgs;
 use cmar_node::Params;
 use cmar_sim::{Episode, Scene};
 
-fn python() -> Option<PathBuf> {
-    // An absolute `$CMAR_VENV` stays as it is; the default is under the repo root.
-    let python = common::repo().join(cmar_harness::pybullet::venv_python());
-    let ci = std::env::var("CI").as_deref() == Ok("true");
-    if !cmar_fetch_ros1::rosmaster::available() {
-        assert!(
-            !ci,
-            "CI=true but roscore is not installed: scripts/setup.sh installs ros-core as root"
-        );
-        eprintln!("SKIPPED: roscore is not on the PATH (apt-get install ros-core)");
-        return None;
-    }
-    if !python.is_file() {
-        assert!(
-            !ci,
-            "CI=true but {} is missing: scripts/setup.sh makes the venv",
-            python.display()
-        );
-        eprintln!(
-            "SKIPPED: {} is missing (run scripts/setup.sh)",
-            python.display()
-        );
-        return None;
-    }
-    Some(python)
-}
-
 #[test]
 fn an_episode_through_roscore_and_the_emulator_finds_the_target_as_the_headless_sim_does() {
-    let Some(python) = python() else { return };
+    let Some(python) = common::ros_and_venv_python() else {
+        return;
+    };
     let _serial = common::serial();
     std::env::set_current_dir(common::repo()).expect("the repo root");
     // With the look at each place on, so that the head and torso go through ROS too.

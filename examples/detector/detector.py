@@ -51,6 +51,7 @@ from __future__ import annotations
 import argparse
 import collections
 import importlib
+import json
 import logging
 import math
 import queue
@@ -341,9 +342,32 @@ class DetectorNode:
         self.detector.close()
 
 
-def zenoh_config(connect: str | None, config_file: Path | None) -> zenoh.Config:
+def tls_section(certs: Path, identity: str) -> dict:
+    """The `transport/link/tls` section for `identity` with the `cmar certs` files in
+    `certs`, as the Rust nodes build it (`harness/src/secure.rs`): mutual
+    authentication against the deployment's CA."""
+    def file(name: str) -> str:
+        path = certs / name
+        if not path.is_file():
+            raise ValueError(f"{path} is missing (cmar certs init / cmar certs issue {identity} --dir {certs})")
+        return str(path)
+    cert, key = file(f"{identity}.pem"), file(f"{identity}.key")
+    return {
+        "root_ca_certificate": file("ca.pem"),
+        "listen_private_key": key,
+        "listen_certificate": cert,
+        "connect_private_key": key,
+        "connect_certificate": cert,
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+    }
+
+
+def zenoh_config(connect: str | None, config_file: Path | None,
+                 certs: Path | None = None, identity: str = "robot") -> zenoh.Config:
     """A client of the router at `connect` (as every robot node is: see
-    `config/zenoh/robot-peer.json5`), or the given config file."""
+    `config/zenoh/robot-peer.json5`), or the given config file; with `certs`, over TLS
+    as `identity` (a `tls/HOST:PORT` endpoint)."""
     if config_file is not None:
         config = zenoh.Config.from_file(str(config_file))
     else:
@@ -352,6 +376,8 @@ def zenoh_config(connect: str | None, config_file: Path | None) -> zenoh.Config:
         config.insert_json5("scouting/multicast/enabled", "false")
     if connect:
         config.insert_json5("connect/endpoints", f'["{connect}"]')
+    if certs is not None:
+        config.insert_json5("transport/link/tls", json.dumps(tls_section(certs, identity)))
     return config
 
 
@@ -361,6 +387,10 @@ def main(argv=None) -> int:
     ap.add_argument("--robot", required=True, help="the robot id: keys are under cmar/<robot>/")
     ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the router's endpoint")
     ap.add_argument("--zenoh-config", type=Path, help="a zenoh config file instead of a plain client")
+    ap.add_argument("--certs", type=Path,
+                    help="a `cmar certs` directory: TLS with mutual authentication (connect to tls/HOST:PORT)")
+    ap.add_argument("--identity", default="robot",
+                    help="whose certificate in --certs to present (the detector runs on the robot)")
     ap.add_argument("--backend", default="ground-truth-relay",
                     help=f"one of {sorted(BACKENDS)}, or package.module:ClassName")
     ap.add_argument("--log", default="info")
@@ -369,7 +399,7 @@ def main(argv=None) -> int:
     try:
         Keys(args.robot)
         detector = load_backend(args.backend)
-        config = zenoh_config(args.connect, args.zenoh_config)
+        config = zenoh_config(args.connect, args.zenoh_config, args.certs, args.identity)
         session = zenoh.open(config)
     except (ValueError, ImportError, AttributeError, zenoh.ZError) as e:
         print(f"error: {e}", file=sys.stderr)

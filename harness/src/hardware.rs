@@ -8,11 +8,11 @@
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use cmar_fetch_ros1::{FetchRos1Config, FetchRos1Node, Shell};
-use cmar_msgs::{Keys, Msg, Safety, TargetSpec, TaskKind, TaskRequest, TaskState, TaskStatus};
+use cmar_msgs::{Keys, Msg, Safety, TargetSpec, TaskKind, TaskRequest, TaskStatus};
 use cmar_runtime::{Clock, Observer, RunOptions};
 
 use crate::graphs;
@@ -97,14 +97,7 @@ pub fn search_on_ros(
         h.join()?;
     }
     shell.stop();
-    let c = &shell.counters;
-    eprintln!(
-        "cmar up: bridge received {} frames and {} odometry messages, sent {} Twists, dropped {} bad messages",
-        c.frames.load(Ordering::Relaxed),
-        c.odometry.load(Ordering::Relaxed),
-        c.twists.load(Ordering::Relaxed),
-        c.bad_messages.load(Ordering::Relaxed),
-    );
+    eprintln!("cmar up: {}", shell.counters.summary());
     result
 }
 
@@ -119,58 +112,12 @@ fn search(
 ) -> Result<TaskStatus> {
     let observer = Observer::open(crate::net::edge_config(net)?, keys.clone(), "operator")?;
     crate::episode::wait_alive(&observer, names, Duration::from_secs(30))?;
-    let (_sub, statuses) = observer.subscribe(&keys.task_status())?;
-    let (_ssub, safety) = observer.subscribe(&keys.safety_status())?;
-    observer.put(
-        &keys.task_request(),
-        Msg::TaskRequest(TaskRequest {
-            task: TaskKind::Ios,
-            target: TargetSpec::Category(target.to_string()),
-            step_limit: params.planner.step_limit,
-        }),
-    )?;
-    eprintln!("cmar up: searching for `{target}`");
-    let started = Instant::now();
-    let limit = Duration::from_secs_f64(timeout_s);
-    loop {
-        if stop.load(Ordering::SeqCst) {
-            bail!("interrupted");
-        }
-        if started.elapsed() > limit {
-            bail!("the search did not end within {limit:?}");
-        }
-        while let Ok(input) = safety.try_recv() {
-            if let Msg::Safety(s) = input.stamped.msg {
-                eprintln!(
-                    "cmar up: base {}",
-                    if s.stopped {
-                        format!("held: {}", s.reason)
-                    } else {
-                        "released".to_string()
-                    }
-                );
-            }
-        }
-        if let Ok(input) = statuses.recv_timeout(Duration::from_millis(50)) {
-            if let Msg::TaskStatus(s) = input.stamped.msg {
-                match &s.state {
-                    TaskState::Running => {}
-                    TaskState::Done { instance } => {
-                        println!(
-                            "done: found `{target}` (instance {instance:?}) after {} steps, {:.1} s",
-                            s.steps,
-                            started.elapsed().as_secs_f64()
-                        );
-                        return Ok(s);
-                    }
-                    TaskState::Failed(why) => {
-                        println!("failed after {} steps: {why}", s.steps);
-                        return Ok(s);
-                    }
-                }
-            }
-        }
-    }
+    let request = TaskRequest {
+        task: TaskKind::Ios,
+        target: TargetSpec::Category(target.to_string()),
+        step_limit: params.planner.step_limit,
+    };
+    crate::operator::follow_task(&observer, keys, request, timeout_s, stop)
 }
 
 /// `cmar estop`: engages (or with `release`, releases) the e-stop of `robot`'s bridge.

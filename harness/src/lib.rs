@@ -2,11 +2,13 @@
 //! lockstep or the zenoh executor with its metrics (`episode`), the pybullet bridge as a
 //! child process (`pybullet`), the LLM gateway peer (`llm_gateway`), the zenoh configs a
 //! process uses (`net`), the secure deployment's certificates (`certs`) and TLS and
-//! access-control settings (`secure`), and the house sets and instruction table the
-//! commands read.
+//! access-control settings (`secure`), the two machines of a deployment (`roles`, from
+//! the file `deploy_config` reads) and the operator's task and status (`operator`), and
+//! the house sets and instruction table the commands read.
 //! The layers depend one way: `net` ← `llm_gateway` ← `graphs` ← `episode` ← `pybullet`.
 
 pub mod certs;
+pub mod deploy_config;
 pub mod episode;
 pub mod graphs;
 pub mod hardware;
@@ -14,7 +16,9 @@ pub mod houses;
 pub mod instructions;
 pub mod llm_gateway;
 pub mod net;
+pub mod operator;
 pub mod pybullet;
+pub mod roles;
 pub mod secure;
 pub mod sim_ros;
 pub mod sim_ros_head;

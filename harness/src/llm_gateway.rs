@@ -2,7 +2,7 @@
 //! OpenAI-compatible backend behind it and the liveliness token `cmar/llm/<name>/alive`,
 //! until SIGINT/SIGTERM. Also the robot side's client of that service.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -16,6 +16,11 @@ use crate::net::NetArgs;
 
 /// Serves until SIGINT/SIGTERM; `name` overrides `commonsense.gateway_name`.
 pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
+    serve_until(net, name, &*crate::net::shutdown_flag()?)
+}
+
+/// Serves until `stop` is set.
+pub fn serve_until(net: &NetArgs, name: Option<&str>, stop: &AtomicBool) -> Result<()> {
     let params = Params::load(&net.params)?;
     let cfg = params.commonsense;
     let name = name.unwrap_or(&cfg.gateway_name).to_string();
@@ -28,7 +33,6 @@ pub fn serve(net: &NetArgs, name: Option<&str>) -> Result<()> {
         &llm_alive(&name)?,
         gateway_handler(llm.clone()),
     )?;
-    let stop = crate::net::shutdown_flag()?;
     eprintln!(
         "cmar llm-gateway up: {key} -> {} at {} (replay: {})",
         cfg.llm_model, cfg.llm_base_url, cfg.replay

@@ -5,7 +5,7 @@
 //!
 //! | identity | may publish (put, delete) | may serve (queryable, reply) |
 //! |---|---|---|
-//! | `robot` | `sensors/**`, `perception/**`, `map/**`, `actuation/**`, `safety/**`, `task/request`, `tick/**`, `diag/**` of its robot | `map/**`, `sim/**` |
+//! | `robot` | `sensors/**`, `perception/**`, `map/**`, `actuation/**`, `safety/**`, `sim/**`, `task/request`, `tick/**`, `diag/**` of its robot | `map/**`, `sim/**` |
 //! | `laptop` | `reasoning/**`, `task/**`, `actuation/goal`, `safety/estop`, `tick/**`, `diag/**` | |
 //! | `gateway` | `cmar/llm/**` | `cmar/llm/**` |
 //!
@@ -14,7 +14,8 @@
 //! robot publishes `actuation/**`, the laptop `task/**`": the laptop's reasoning sends
 //! `actuation/goal` (a goal that the robot's actuation executes within its own limits;
 //! the velocity, head and articulation keys stay the robot's), and a simulator bridge on
-//! the robot announces its episode on `task/request`.
+//! the robot announces its episode on `task/request` (and an emulator publishes its
+//! ground truth under `sim/**`, for the example detector to relay).
 
 use std::path::Path;
 
@@ -51,6 +52,7 @@ pub fn access_control(robot: &str) -> Value {
         "map/**",
         "actuation/**",
         "safety/**",
+        "sim/**",
         "task/request",
         "tick/**",
         "diag/**",

@@ -40,9 +40,11 @@ impl FetchRos1Node {
     }
 }
 
-impl Node for FetchRos1Node {
-    fn spec(&self) -> NodeSpec {
-        let k = &self.keys;
+impl FetchRos1Node {
+    /// The bridge's place in the graph, for a machine that runs the other nodes (the
+    /// laptop of a deployment) and has no ROS link.
+    pub fn spec_for(keys: &Keys) -> NodeSpec {
+        let k = keys;
         NodeSpec::new(NODE_NAME, Role::Bridge)
             .subscribe(k.cmd_vel())
             .subscribe(k.articulate())
@@ -54,6 +56,12 @@ impl Node for FetchRos1Node {
             .publish(k.head_camera_frame())
             .publish(k.container_view())
             .publish(k.safety_status())
+    }
+}
+
+impl Node for FetchRos1Node {
+    fn spec(&self) -> NodeSpec {
+        Self::spec_for(&self.keys)
     }
 
     fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {

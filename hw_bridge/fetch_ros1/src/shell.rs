@@ -129,6 +129,23 @@ pub struct Counters {
     pub head_failures: AtomicU64,
 }
 
+impl Counters {
+    /// One line for a log: what came in, what went out, what was refused.
+    pub fn summary(&self) -> String {
+        let n = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        format!(
+            "bridge received {} frames, {} odometry and {} joint-state messages, sent {} Twists and {} head goals ({} not reached), dropped {} bad messages",
+            n(&self.frames),
+            n(&self.odometry),
+            n(&self.joint_states),
+            n(&self.twists),
+            n(&self.head_goals),
+            n(&self.head_failures),
+            n(&self.bad_messages),
+        )
+    }
+}
+
 /// The running shell; dropping it (or `stop`) sends a zero Twist and leaves the ROS graph.
 pub struct Shell {
     stop: Arc<AtomicBool>,

@@ -168,3 +168,22 @@ def test_a_faulty_answer_is_refused_and_defaults_are_filled():
     for mask, detections, match in bad:
         with pytest.raises(ValueError, match=match):
             det.detections_message(f, "m", mask, detections)
+
+
+def test_certs_make_a_mutual_tls_client_and_a_missing_file_is_named(tmp_path):
+    for name in ("ca.pem", "robot.pem", "robot.key"):
+        (tmp_path / name).write_text("-----BEGIN-----\n")
+    tls = det.tls_section(tmp_path, "robot")
+    assert tls["enable_mtls"] is True and tls["verify_name_on_connect"] is True
+    assert tls["connect_certificate"] == str(tmp_path / "robot.pem")
+    assert tls["connect_private_key"] == str(tmp_path / "robot.key")
+    assert tls["root_ca_certificate"] == str(tmp_path / "ca.pem")
+    config = det.zenoh_config("tls/localhost:7447", None, tmp_path, "robot")
+    assert "tls/localhost:7447" in config.get_json("connect/endpoints")
+    assert "robot.key" in config.get_json("transport/link/tls/connect_private_key")
+    try:
+        det.tls_section(tmp_path, "laptop")
+    except ValueError as e:
+        assert "laptop.pem is missing" in str(e) and "cmar certs issue laptop" in str(e)
+    else:
+        raise AssertionError("a missing certificate was accepted")

@@ -1,0 +1,231 @@
+//! A robot and a laptop deployed from one file, as separate `cmar` processes over TLS
+//! with the router's access control: `cmar deploy robot` (router, hardware bridge on a
+//! real roscore, perception, mapping, actuation), the ROS emulator and the example
+//! detector on the robot's side, `cmar deploy laptop` (the CMAR planner), then
+//! `cmar task remote` must end "done: found" and `cmar status` must see the five nodes
+//! and the task done; SIGINT stops both roles cleanly. A file without certificates is
+//! refused unless `--insecure`.
+//!
+//! Without `roscore` or the venv's Python this prints why and passes, except under
+//! `CI=true`, where both must be there (`scripts/setup.sh` installs them).
+
+mod common;
+
+use std::fs::File;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+use cmar_fetch_ros1::rosmaster::{interrupt, RosCore};
+
+fn cmar() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_cmar"));
+    c.current_dir(common::repo()).stdin(Stdio::null());
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    cmar().args(args).output().expect("cmar runs")
+}
+
+/// A long-running process whose stderr goes to `dir/<name>.log`; SIGINT on drop.
+struct Proc {
+    child: Option<Child>,
+}
+
+impl Proc {
+    fn spawn(mut command: Command, name: &'static str, dir: &Path) -> Self {
+        let log = File::create(dir.join(format!("{name}.log"))).expect("a log file");
+        let child = command
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        Self { child: Some(child) }
+    }
+
+    /// SIGINT, then its exit status (killed after 15 s).
+    fn interrupt(&mut self) -> bool {
+        let mut child = self.child.take().expect("running");
+        interrupt(&mut child, Duration::from_secs(15));
+        child.wait().is_ok_and(|s| s.success())
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            interrupt(&mut c, Duration::from_secs(5));
+        }
+    }
+}
+
+fn logs(dir: &Path, procs: &[&str]) -> String {
+    procs
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(dir.join(format!("{p}.log"))).unwrap_or_default();
+            let tail: Vec<_> = text.lines().rev().take(30).collect();
+            let tail: Vec<_> = tail.into_iter().rev().collect();
+            format!("--- {p} ---\n{}", tail.join("\n"))
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "status {}\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
+    let Some(python) = common::ros_and_venv_python() else {
+        return;
+    };
+    let _serial = common::serial();
+    let dir = std::env::temp_dir().join(format!("cmar-deploy-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let certs = dir.join("certs");
+    let certs_s = certs.display().to_string();
+    for args in [
+        vec!["certs", "init", "--dir", &certs_s],
+        vec!["certs", "issue", "robot", "--dir", &certs_s],
+        vec!["certs", "issue", "laptop", "--dir", &certs_s],
+    ] {
+        let o = run(&args);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let core = RosCore::start().expect("roscore");
+    let endpoint = format!("tls/localhost:{}", common::free_port());
+    let file = dir.join("deploy.toml");
+    let deploy = format!(
+        "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
+         ros_master = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
+        core.uri()
+    );
+    std::fs::write(&file, &deploy).unwrap();
+    let file_s = file.display().to_string();
+
+    // The same file without certificates: refused unless --insecure.
+    let plain = dir.join("plain.toml");
+    std::fs::write(
+        &plain,
+        deploy
+            .replace(&format!("certs = \"{certs_s}\"\n"), "")
+            .replace("tls/", "tcp/"),
+    )
+    .unwrap();
+    let o = run(&["deploy", "robot", "--config", &plain.display().to_string()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("no certs") && err.contains("--insecure"),
+        "{}",
+        text(&o)
+    );
+
+    let names = ["robot", "sim-ros", "detector", "laptop"];
+    let mut robot = Proc::spawn(
+        {
+            let mut c = cmar();
+            c.args(["deploy", "robot", "--config", &file_s]);
+            c
+        },
+        "robot",
+        &dir,
+    );
+    let _emulator = Proc::spawn(
+        {
+            let mut c = cmar();
+            c.args([
+                "sim-ros",
+                "--ros-master",
+                core.uri(),
+                "--endpoint",
+                &endpoint,
+            ])
+            .args(["--certs", &certs_s, "--identity", "robot"])
+            .args(["--target", "remote", "--seed", "2"]);
+            c
+        },
+        "sim-ros",
+        &dir,
+    );
+    let _detector = Proc::spawn(
+        {
+            let mut c = Command::new(&python);
+            c.current_dir(common::repo())
+                .stdin(Stdio::null())
+                .args(["examples/detector/detector.py", "--robot", "fetch"])
+                .args([
+                    "--connect",
+                    &endpoint,
+                    "--certs",
+                    &certs_s,
+                    "--identity",
+                    "robot",
+                ])
+                .args(["--log", "warning"]);
+            c
+        },
+        "detector",
+        &dir,
+    );
+    let mut laptop = Proc::spawn(
+        {
+            let mut c = cmar();
+            c.args(["deploy", "laptop", "--config", &file_s]);
+            c
+        },
+        "laptop",
+        &dir,
+    );
+
+    // The operator, as the laptop: waits for the five nodes, sends the task, follows it.
+    let o = run(&[
+        "task",
+        "find",
+        "the",
+        "remote",
+        "--config",
+        &file_s,
+        "--timeout",
+        "300",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("done: found"),
+        "{}\n{}",
+        text(&o),
+        logs(&dir, &names)
+    );
+    eprintln!("{}", out.trim());
+
+    let o = run(&["status", "--config", &file_s]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success()
+            && out.contains("nodes: 5/5 alive")
+            && out.contains("task: done: found")
+            && out.contains("detector"),
+        "{}\n{}",
+        text(&o),
+        logs(&dir, &names)
+    );
+    eprintln!("{}", out.trim());
+
+    // Clean stops: the laptop first (the robot holds on), then the robot.
+    assert!(laptop.interrupt(), "{}", logs(&dir, &names));
+    assert!(robot.interrupt(), "{}", logs(&dir, &names));
+    let robot_log = std::fs::read_to_string(dir.join("robot.log")).unwrap();
+    assert!(
+        robot_log.contains("TLS, mutual authentication, access control"),
+        "{robot_log}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
