@@ -133,23 +133,50 @@ fn tls_with_mutual_authentication_and_access_control_between_robot_and_laptop() 
         "the robot published under another robot's keys"
     );
 
+    let refused = |mut c: zenoh::Config| {
+        secure::insert(&mut c, "connect/timeout_ms", &serde_json::json!(2000)).unwrap();
+        secure::insert(&mut c, "connect/exit_on_failure", &serde_json::json!(true)).unwrap();
+        zenoh::open(c).wait().is_err()
+    };
     // A laptop certified by another CA is refused at the TLS handshake.
-    let mut stranger = secure::client(&theirs, "laptop", &endpoint).expect("stranger config");
+    let stranger = secure::client(&theirs, "laptop", &endpoint).expect("stranger config");
+    assert!(
+        refused(stranger),
+        "a certificate of another CA joined the router"
+    );
+    // Our CA's laptop with a wrong password, or with none, is refused by the router's
+    // user/password dictionary.
+    let mut wrong = secure::client(&ours, "laptop", &endpoint).unwrap();
     secure::insert(
-        &mut stranger,
-        "connect/timeout_ms",
-        &serde_json::json!(2000),
+        &mut wrong,
+        "transport/auth/usrpwd/password",
+        &serde_json::json!("not-the-password"),
+    )
+    .unwrap();
+    assert!(refused(wrong), "a wrong password joined the router");
+    let mut none = zenoh::Config::default();
+    secure::insert(&mut none, "mode", &serde_json::json!("client")).unwrap();
+    secure::insert(
+        &mut none,
+        "connect/endpoints",
+        &serde_json::json!([endpoint]),
     )
     .unwrap();
     secure::insert(
-        &mut stranger,
-        "connect/exit_on_failure",
-        &serde_json::json!(true),
+        &mut none,
+        "scouting/multicast/enabled",
+        &serde_json::json!(false),
+    )
+    .unwrap();
+    secure::insert(
+        &mut none,
+        "transport/link/tls",
+        &secure::tls(&ours, "laptop").unwrap(),
     )
     .unwrap();
     assert!(
-        zenoh::open(stranger).wait().is_err(),
-        "a certificate of another CA joined the router"
+        refused(none),
+        "a client without a password joined the router"
     );
     // Without the identity's files the config is refused, naming what is missing.
     let e = secure::client(&ours, "gateway", &endpoint).unwrap_err();

@@ -363,11 +363,23 @@ def tls_section(certs: Path, identity: str) -> dict:
     }
 
 
+def usrpwd_section(certs: Path, identity: str) -> dict:
+    """The `transport/auth/usrpwd` section: `identity`'s password from `cmar certs`
+    (`NAME.password`), which the router checks beside the certificate."""
+    path = certs / f"{identity}.password"
+    if not path.is_file():
+        raise ValueError(f"{path} is missing (cmar certs issue {identity} --dir {certs} writes it)")
+    password = path.read_text().strip()
+    if not password:
+        raise ValueError(f"{path} is empty")
+    return {"user": identity, "password": password}
+
+
 def zenoh_config(connect: str | None, config_file: Path | None,
                  certs: Path | None = None, identity: str = "robot") -> zenoh.Config:
     """A client of the router at `connect` (as every robot node is: see
     `config/zenoh/robot-peer.json5`), or the given config file; with `certs`, over TLS
-    as `identity` (a `tls/HOST:PORT` endpoint)."""
+    and with the user/password of `identity` (a `tls/HOST:PORT` endpoint)."""
     if config_file is not None:
         config = zenoh.Config.from_file(str(config_file))
     else:
@@ -378,6 +390,7 @@ def zenoh_config(connect: str | None, config_file: Path | None,
         config.insert_json5("connect/endpoints", f'["{connect}"]')
     if certs is not None:
         config.insert_json5("transport/link/tls", json.dumps(tls_section(certs, identity)))
+        config.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd_section(certs, identity)))
     return config
 
 

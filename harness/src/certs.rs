@@ -1,8 +1,10 @@
 //! `cmar certs`: the deployment's certificates, made with rcgen. `init` makes a CA
 //! (`ca.pem`, `ca.key`) in a directory; `issue NAME` makes `NAME.pem` and `NAME.key`
 //! signed by it, with NAME as the common name (what the access-control rules match) and
-//! as a DNS name, plus `localhost`, 127.0.0.1 and any `--host`. Keys are ECDSA P-256 and
-//! written readable by their owner only. Nothing is overwritten.
+//! as a DNS name, plus `localhost`, 127.0.0.1 and any `--host`, and a password for
+//! zenoh's user/password authentication on top of TLS: `NAME.password` for the identity,
+//! and a `NAME:password` line in `users.txt`, the router's dictionary. Keys and passwords
+//! are written readable by their owner only. Nothing is overwritten.
 //!
 //! The CA is re-made for each issue from its saved key and its fixed name: the issuer a
 //! certificate names is the CA's name and key, so the certificates verify against the
@@ -100,6 +102,31 @@ fn write_new(path: &Path, text: &str, secret: bool) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
+/// The router's user/password dictionary in a certs directory.
+pub const USERS: &str = "users.txt";
+
+/// 32 hex digits from the operating system's random source.
+fn new_password() -> Result<String> {
+    let mut bytes = [0u8; 16];
+    getrandom::getrandom(&mut bytes).map_err(|e| anyhow::anyhow!("random bytes: {e}"))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Appends `line` to `path`, made owner-readable only if new.
+fn append_secret(path: &Path, line: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut opts = std::fs::OpenOptions::new();
+    opts.append(true).create(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt as _;
+        opts.mode(0o600);
+    }
+    opts.open(path)
+        .and_then(|mut f| f.write_all(line.as_bytes()))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// Makes the CA in `dir`.
 pub fn init(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -180,5 +207,12 @@ pub fn issue(dir: &Path, name: &str, hosts: &[String]) -> Result<(PathBuf, PathB
     );
     write_new(&key_path, &key.serialize_pem(), true)?;
     write_new(&cert_path, &cert.pem(), false)?;
+    let password = new_password()?;
+    write_new(
+        &dir.join(format!("{name}.password")),
+        &format!("{password}\n"),
+        true,
+    )?;
+    append_secret(&dir.join(USERS), &format!("{name}:{password}\n"))?;
     Ok((cert_path, key_path))
 }

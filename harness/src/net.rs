@@ -50,11 +50,7 @@ impl NetArgs {
         let Some(dir) = &self.certs else {
             return Ok(c);
         };
-        crate::secure::insert(
-            &mut c,
-            "transport/link/tls",
-            &crate::secure::tls(dir, &self.identity)?,
-        )?;
+        crate::secure::authenticate(&mut c, dir, &self.identity, router)?;
         if router {
             let robot = load_params(&self.params)?.robot.id;
             crate::secure::insert(

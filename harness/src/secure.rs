@@ -1,6 +1,7 @@
-//! The secure deployment's zenoh settings: TLS with mutual authentication from the files
-//! `cmar certs` makes, and the router's access-control rules for the three identities
-//! (the certificates' common names). The router enforces the rules, so every process is
+//! The secure deployment's zenoh settings: TLS with mutual authentication and
+//! user/password authentication from the files `cmar certs` makes, and the router's
+//! access-control rules for the three identities (the certificates' common names, which
+//! must match the user names). The router enforces the rules, so every process is
 //! a client of it (peers linking directly would bypass them).
 //!
 //! | identity | may publish (put, delete) | may serve (queryable, reply) |
@@ -89,9 +90,9 @@ pub fn access_control(robot: &str) -> Value {
             ),
         ],
         "subjects": [
-            {"id": ROBOT, "cert_common_names": [ROBOT]},
-            {"id": LAPTOP, "cert_common_names": [LAPTOP]},
-            {"id": GATEWAY, "cert_common_names": [GATEWAY]},
+            {"id": ROBOT, "cert_common_names": [ROBOT], "usernames": [ROBOT]},
+            {"id": LAPTOP, "cert_common_names": [LAPTOP], "usernames": [LAPTOP]},
+            {"id": GATEWAY, "cert_common_names": [GATEWAY], "usernames": [GATEWAY]},
         ],
         "policies": [
             {"rules": ["read", "deliver"], "subjects": [ROBOT, LAPTOP, GATEWAY]},
@@ -129,6 +130,49 @@ pub fn tls(dir: &Path, name: &str) -> Result<Value> {
     }))
 }
 
+/// The `transport/auth/usrpwd` section: identity `name`'s user and password from
+/// `dir/NAME.password`, and for a router the dictionary of every identity
+/// (`dir/users.txt`), which makes the router refuse a client without them. The
+/// password is a second factor beside the certificate: the access-control subjects
+/// require both the common name and the user name.
+pub fn usrpwd(dir: &Path, name: &str, router: bool) -> Result<Value> {
+    let path = dir.join(format!("{name}.password"));
+    let password = std::fs::read_to_string(&path).map_err(|e| {
+        anyhow!(
+            "{}: {e} (cmar certs issue {name} --dir {} writes it)",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let password = password.trim();
+    if password.is_empty() {
+        return Err(anyhow!("{} is empty", path.display()));
+    }
+    let mut section = json!({"user": name, "password": password});
+    if router {
+        let users = dir.join(crate::certs::USERS);
+        if !users.is_file() {
+            return Err(anyhow!(
+                "{} is missing (cmar certs issue writes it)",
+                users.display()
+            ));
+        }
+        section["dictionary_file"] = json!(users.display().to_string());
+    }
+    Ok(section)
+}
+
+/// TLS and user/password authentication of identity `name` into `config`.
+pub fn authenticate(
+    config: &mut zenoh::Config,
+    dir: &Path,
+    name: &str,
+    router: bool,
+) -> Result<()> {
+    insert(config, "transport/link/tls", &tls(dir, name)?)?;
+    insert(config, "transport/auth/usrpwd", &usrpwd(dir, name, router)?)
+}
+
 /// Puts `section` at `key` of `config`.
 pub fn insert(config: &mut zenoh::Config, key: &str, section: &Value) -> Result<()> {
     config
@@ -143,7 +187,7 @@ pub fn router(dir: &Path, name: &str, endpoint: &str, robot: &str) -> Result<zen
     insert(&mut c, "mode", &json!("router"))?;
     insert(&mut c, "listen/endpoints", &json!([endpoint]))?;
     insert(&mut c, "scouting/multicast/enabled", &json!(false))?;
-    insert(&mut c, "transport/link/tls", &tls(dir, name)?)?;
+    authenticate(&mut c, dir, name, true)?;
     insert(&mut c, "access_control", &access_control(robot))?;
     Ok(c)
 }
@@ -154,6 +198,6 @@ pub fn client(dir: &Path, name: &str, endpoint: &str) -> Result<zenoh::Config> {
     insert(&mut c, "mode", &json!("client"))?;
     insert(&mut c, "connect/endpoints", &json!([endpoint]))?;
     insert(&mut c, "scouting/multicast/enabled", &json!(false))?;
-    insert(&mut c, "transport/link/tls", &tls(dir, name)?)?;
+    authenticate(&mut c, dir, name, false)?;
     Ok(c)
 }

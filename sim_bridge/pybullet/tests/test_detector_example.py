@@ -173,6 +173,7 @@ def test_a_faulty_answer_is_refused_and_defaults_are_filled():
 def test_certs_make_a_mutual_tls_client_and_a_missing_file_is_named(tmp_path):
     for name in ("ca.pem", "robot.pem", "robot.key"):
         (tmp_path / name).write_text("-----BEGIN-----\n")
+    (tmp_path / "robot.password").write_text("0123abcd\n")
     tls = det.tls_section(tmp_path, "robot")
     assert tls["enable_mtls"] is True and tls["verify_name_on_connect"] is True
     assert tls["connect_certificate"] == str(tmp_path / "robot.pem")
@@ -181,6 +182,8 @@ def test_certs_make_a_mutual_tls_client_and_a_missing_file_is_named(tmp_path):
     config = det.zenoh_config("tls/localhost:7447", None, tmp_path, "robot")
     assert "tls/localhost:7447" in config.get_json("connect/endpoints")
     assert "robot.key" in config.get_json("transport/link/tls/connect_private_key")
+    assert config.get_json("transport/auth/usrpwd/user") == '"robot"'
+    assert config.get_json("transport/auth/usrpwd/password") == '"0123abcd"'
     try:
         det.tls_section(tmp_path, "laptop")
     except ValueError as e:
