@@ -47,7 +47,7 @@ fn tls_with_mutual_authentication_and_access_control_between_robot_and_laptop() 
     let tmp = std::env::temp_dir().join(format!("cmar-secure-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     let (ours, theirs) = (tmp.join("ours"), tmp.join("theirs"));
-    certs(&ours, &["robot", "laptop"]);
+    certs(&ours, &["robot", "laptop", "gateway"]);
     certs(&theirs, &["laptop"]);
     // A second issue of a name never overwrites the first.
     let again = cmar_harness::certs::issue(&ours, "robot", &[]).unwrap_err();
@@ -117,6 +117,44 @@ fn tls_with_mutual_authentication_and_access_control_between_robot_and_laptop() 
         .is_none(),
         "the router let the robot publish a plan"
     );
+    // The gateway, a valid identity, receives nothing of the robot's: only cmar/llm/**.
+    let gateway = open(secure::client(&ours, "gateway", &endpoint).expect("gateway config"));
+    let spy = gateway
+        .declare_subscriber("cmar/fetch/sensors/**")
+        .wait()
+        .unwrap();
+    assert!(
+        delivered(
+            &robot,
+            "cmar/fetch/sensors/odom",
+            &spy,
+            Duration::from_millis(800)
+        )
+        .is_none(),
+        "the gateway received the robot's sensors"
+    );
+    let chat = gateway
+        .declare_subscriber("cmar/llm/edge/chat")
+        .wait()
+        .unwrap();
+    assert!(
+        delivered(
+            &laptop,
+            "cmar/llm/edge/chat",
+            &chat,
+            Duration::from_millis(800)
+        )
+        .is_none(),
+        "the laptop put on the gateway's keys"
+    );
+    let asked = laptop
+        .declare_subscriber("cmar/llm/edge/answer")
+        .wait()
+        .unwrap();
+    assert!(
+        delivered(&gateway, "cmar/llm/edge/answer", &asked, wait).is_some(),
+        "the gateway's own keys did not reach the laptop"
+    );
     // Another robot's keys are nobody's here.
     let other = laptop
         .declare_subscriber("cmar/other/sensors/odom")
@@ -179,8 +217,8 @@ fn tls_with_mutual_authentication_and_access_control_between_robot_and_laptop() 
         "a client without a password joined the router"
     );
     // Without the identity's files the config is refused, naming what is missing.
-    let e = secure::client(&ours, "gateway", &endpoint).unwrap_err();
-    assert!(e.to_string().contains("gateway.pem is missing"), "{e}");
+    let e = secure::client(&theirs, "robot", &endpoint).unwrap_err();
+    assert!(e.to_string().contains("robot.pem is missing"), "{e}");
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

@@ -10,8 +10,9 @@
 //! | `laptop` | `reasoning/**`, `task/**`, `actuation/goal`, `safety/estop`, `tick/**`, `diag/**` | |
 //! | `gateway` | `cmar/llm/**` | `cmar/llm/**` |
 //!
-//! Everyone may subscribe, query and declare liveliness under `cmar/**`, and the router
-//! delivers to anyone subscribed; everything else is denied. Two grants go beyond "the
+//! The robot and the laptop may subscribe, query and declare liveliness under `cmar/**`,
+//! and the router delivers to them whatever they subscribed to; the gateway sees only
+//! `cmar/llm/**` (it never receives the robot's sensors). Everything else is denied. Two grants go beyond "the
 //! robot publishes `actuation/**`, the laptop `task/**`": the laptop's reasoning sends
 //! `actuation/goal` (a goal that the robot's actuation executes within its own limits;
 //! the velocity, head and articulation keys stay the robot's), and a simulator bridge on
@@ -46,6 +47,7 @@ pub fn access_control(robot: &str) -> Value {
         keys.iter().map(|k| format!("cmar/{robot}/{k}")).collect()
     };
     let everything = || vec!["cmar/**".to_string()];
+    let llm = || vec!["cmar/llm/**".to_string()];
     let (put, ingress) = (&["put", "delete"][..], &["ingress"][..]);
     let robot_keys = own(&[
         "sensors/**",
@@ -79,6 +81,8 @@ pub fn access_control(robot: &str) -> Value {
         "rules": [
             rule("read", &read, &["ingress", "egress"], everything()),
             rule("deliver", &["put", "delete", "reply"], &["egress"], everything()),
+            rule("gateway-read", &read, &["ingress", "egress"], llm()),
+            rule("gateway-deliver", &["put", "delete", "reply"], &["egress"], llm()),
             rule("robot-publish", put, ingress, robot_keys),
             rule("robot-serve", &["declare_queryable", "reply"], ingress, own(&["map/**", "sim/**"])),
             rule("laptop-publish", put, ingress, laptop_keys),
@@ -86,7 +90,7 @@ pub fn access_control(robot: &str) -> Value {
                 "gateway-serve",
                 &["put", "delete", "declare_queryable", "reply"],
                 ingress,
-                vec!["cmar/llm/**".into()],
+                llm(),
             ),
         ],
         "subjects": [
@@ -95,7 +99,8 @@ pub fn access_control(robot: &str) -> Value {
             {"id": GATEWAY, "cert_common_names": [GATEWAY], "usernames": [GATEWAY]},
         ],
         "policies": [
-            {"rules": ["read", "deliver"], "subjects": [ROBOT, LAPTOP, GATEWAY]},
+            {"rules": ["read", "deliver"], "subjects": [ROBOT, LAPTOP]},
+            {"rules": ["gateway-read", "gateway-deliver"], "subjects": [GATEWAY]},
             {"rules": ["robot-publish", "robot-serve"], "subjects": [ROBOT]},
             {"rules": ["laptop-publish"], "subjects": [LAPTOP]},
             {"rules": ["gateway-serve"], "subjects": [GATEWAY]},
