@@ -39,6 +39,9 @@ pub struct PeerArgs {
     /// The graph the node belongs to.
     #[arg(long, value_enum, default_value = "diag")]
     pub graph: GraphKind,
+    /// The method the robot graph's `reasoning` node runs (as `cmar episode --planner`).
+    #[arg(long, default_value = "cmar")]
+    pub planner: String,
     #[arg(long, value_enum, default_value = "simulated")]
     pub clock: ClockArg,
     #[command(flatten)]
@@ -108,7 +111,15 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
     }
     let params = load_params(&args.net.params)?;
     let stop = shutdown_flag()?;
-    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
+    // Every node runs with the method's parameters (its room segmentation); only the
+    // planner node needs the method itself, and its reasoner.
+    let params = graphs::params_for(&args.planner, &params);
+    let planner = if args.node == "reasoning" {
+        args.planner.as_str()
+    } else {
+        "greedy"
+    };
+    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag, planner, &args.net)?;
     let (graph, names) = graphs::graph_of(&keys, &nodes)?;
     let node = nodes
         .into_iter()
@@ -151,7 +162,7 @@ pub fn up(args: &UpArgs) -> Result<()> {
     let params = load_params(&net.params)?;
     let stop = shutdown_flag()?;
     let _router = open_router(net)?;
-    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag)?;
+    let (keys, nodes) = graphs::build(args.graph, &params, &args.diag, "greedy", net)?;
     let (graph, _) = graphs::graph_of(&keys, &nodes)?;
     let observer = Observer::open(edge_config(net)?, keys.clone(), "console")?;
     let (_sub, relayed) = observer.subscribe(&keys.diag("relay")?)?;

@@ -189,15 +189,22 @@ pub fn start_all(
     Ok(handles)
 }
 
+/// The graph of `kind`; the robot graph's planner runs `planner`, its reasoner (if the
+/// method needs one) reaching an LLM gateway through `net`.
 pub fn build(
     kind: GraphKind,
     params: &Params,
     diag: &DiagArgs,
+    planner: &str,
+    net: &crate::net::NetArgs,
 ) -> Result<(Keys, Vec<Box<dyn Node>>)> {
     let keys = Keys::new(&params.robot.id)?;
     let nodes = match kind {
         GraphKind::Diag => diag_nodes(&keys, diag),
-        GraphKind::Robot => robot_nodes(&keys, params, None, "greedy", None)?,
+        GraphKind::Robot => {
+            let reasoner = reasoner_for(planner, params, Some(net))?;
+            robot_nodes(&keys, params, None, planner, reasoner)?
+        }
     };
     Ok((keys, nodes))
 }
