@@ -11,11 +11,76 @@
 
 mod common;
 
-use cmar_fetch_ros1::rosmaster::RosCore;
-use common::{
-    cmar_cmd as cmar, cmar_output as run, log_tails as logs, output_text as text,
-    Background as Proc,
-};
+use std::fs::File;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+use cmar_fetch_ros1::rosmaster::{interrupt, RosCore};
+
+fn cmar() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_cmar"));
+    c.current_dir(common::repo()).stdin(Stdio::null());
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    cmar().args(args).output().expect("cmar runs")
+}
+
+/// A long-running process whose stderr goes to `dir/<name>.log`; SIGINT on drop.
+struct Proc {
+    child: Option<Child>,
+}
+
+impl Proc {
+    fn spawn(mut command: Command, name: &'static str, dir: &Path) -> Self {
+        let log = File::create(dir.join(format!("{name}.log"))).expect("a log file");
+        let child = command
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        Self { child: Some(child) }
+    }
+
+    /// SIGINT, then its exit status (killed after 15 s).
+    fn interrupt(&mut self) -> bool {
+        let mut child = self.child.take().expect("running");
+        interrupt(&mut child, Duration::from_secs(15));
+        child.wait().is_ok_and(|s| s.success())
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            interrupt(&mut c, Duration::from_secs(5));
+        }
+    }
+}
+
+fn logs(dir: &Path, procs: &[&str]) -> String {
+    procs
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(dir.join(format!("{p}.log"))).unwrap_or_default();
+            let tail: Vec<_> = text.lines().rev().take(30).collect();
+            let tail: Vec<_> = tail.into_iter().rev().collect();
+            format!("--- {p} ---\n{}", tail.join("\n"))
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "status {}\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
 
 #[test]
 fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
@@ -74,7 +139,43 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
         "robot",
         &dir,
     );
-    let _helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
+    let _emulator = Proc::spawn(
+        {
+            let mut c = cmar();
+            c.args([
+                "sim-ros",
+                "--ros-master",
+                core.uri(),
+                "--endpoint",
+                &endpoint,
+            ])
+            .args(["--certs", &certs_s, "--identity", "robot"])
+            .args(["--target", "remote", "--seed", "2"]);
+            c
+        },
+        "sim-ros",
+        &dir,
+    );
+    let _detector = Proc::spawn(
+        {
+            let mut c = Command::new(&python);
+            c.current_dir(common::repo())
+                .stdin(Stdio::null())
+                .args(["examples/detector/detector.py", "--robot", "fetch"])
+                .args([
+                    "--connect",
+                    &endpoint,
+                    "--certs",
+                    &certs_s,
+                    "--identity",
+                    "robot",
+                ])
+                .args(["--log", "warning"]);
+            c
+        },
+        "detector",
+        &dir,
+    );
     let mut laptop = Proc::spawn(
         {
             let mut c = cmar();
