@@ -11,6 +11,28 @@ use serde::Deserialize;
 
 use crate::net::NetArgs;
 
+/// The deployment file on a command line, and whether it may run without certificates
+/// (shared by `cmar deploy`, `cmar task` and `cmar status`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct DeployFile {
+    /// The deployment file both machines share.
+    #[arg(long, default_value = "config/deploy/fetch.toml")]
+    pub config: PathBuf,
+    /// Run without certificates (plain TCP, no authentication, no access control) when
+    /// the file sets none.
+    #[arg(long)]
+    pub insecure: bool,
+}
+
+impl DeployFile {
+    /// The file, parsed and checked, refused without certificates unless --insecure.
+    pub fn load(&self) -> Result<DeployConfig> {
+        let cfg = DeployConfig::load(&self.config)?;
+        cfg.check_security(self.insecure, &self.config)?;
+        Ok(cfg)
+    }
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DeployConfig {

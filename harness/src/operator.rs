@@ -3,7 +3,6 @@
 //! (`cmar status`). Both are zenoh clients of the robot's router, by default as the
 //! deployment's `laptop` identity, which the access-control rules let publish tasks.
 
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -11,19 +10,14 @@ use anyhow::{bail, Result};
 use cmar_msgs::{Keys, Msg, TargetSpec, TaskKind, TaskRequest, TaskState, TaskStatus};
 use cmar_runtime::Observer;
 
-use crate::deploy_config::DeployConfig;
+use crate::deploy_config::{DeployConfig, DeployFile};
 use crate::net::NetArgs;
 
 /// Which deployment a command talks to.
 #[derive(clap::Args, Clone, Debug)]
 pub struct DeployTarget {
-    /// The deployment file both machines share.
-    #[arg(long, default_value = "config/deploy/fetch.toml")]
-    pub config: PathBuf,
-    /// Run without certificates (plain TCP, no authentication, no access control) when
-    /// the file sets none.
-    #[arg(long)]
-    pub insecure: bool,
+    #[command(flatten)]
+    pub file: DeployFile,
     /// The identity this command connects as (its certificate in the file's certs).
     #[arg(long, default_value = "laptop")]
     pub identity: String,
@@ -36,8 +30,7 @@ pub struct DeployTarget {
 impl DeployTarget {
     /// The file, checked, and the network options of this command.
     pub fn open(&self) -> Result<(DeployConfig, NetArgs)> {
-        let cfg = DeployConfig::load(&self.config)?;
-        cfg.check_security(self.insecure, &self.config)?;
+        let cfg = self.file.load()?;
         let endpoint = self.endpoint.as_deref().unwrap_or(&cfg.laptop.connect);
         let net = cfg.net(endpoint, &self.identity);
         Ok((cfg, net))

@@ -7,7 +7,6 @@
 //! one of its nodes stops. The robot's safety does not depend on the laptop: actuation
 //! and the bridge stop the base when their inputs go stale.
 
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -19,7 +18,7 @@ use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params};
 use cmar_runtime::{Clock, NodeHandle, RunOptions};
 use zenoh::Wait;
 
-use crate::deploy_config::DeployConfig;
+use crate::deploy_config::{DeployConfig, DeployFile};
 use crate::graphs;
 use crate::secure::{GATEWAY, LAPTOP, ROBOT};
 
@@ -30,27 +29,16 @@ const REASONING: &str = "reasoning";
 pub enum DeployCommand {
     /// On the robot: the router, the hardware bridge and every node but the planner.
     #[command(after_help = "Example: cmar deploy robot --config config/deploy/fetch.toml")]
-    Robot(RoleArgs),
+    Robot(DeployFile),
     /// On the laptop: the planner (and the LLM gateway when the file says so).
     #[command(after_help = "Example: cmar deploy laptop --config config/deploy/fetch.toml")]
-    Laptop(RoleArgs),
-}
-
-#[derive(clap::Args, Debug)]
-pub struct RoleArgs {
-    /// The deployment file both machines share.
-    #[arg(long, default_value = "config/deploy/fetch.toml")]
-    pub config: std::path::PathBuf,
-    /// Run without certificates (plain TCP, no authentication, no access control) when
-    /// the file sets none.
-    #[arg(long)]
-    pub insecure: bool,
+    Laptop(DeployFile),
 }
 
 pub fn run(cmd: &DeployCommand) -> Result<()> {
     match cmd {
-        DeployCommand::Robot(a) => robot(&a.config, a.insecure),
-        DeployCommand::Laptop(a) => laptop(&a.config, a.insecure),
+        DeployCommand::Robot(file) => robot(&file.load()?),
+        DeployCommand::Laptop(file) => laptop(&file.load()?),
     }
 }
 
@@ -142,9 +130,7 @@ fn supervise(handles: Vec<NodeHandle>, stop: &AtomicBool, role: &str) -> Result<
 
 /// The robot's machine: its router on `robot.listen`, the hardware bridge, perception,
 /// mapping and actuation, as identity `robot`.
-pub fn robot(file: &Path, insecure: bool) -> Result<()> {
-    let cfg = DeployConfig::load(file)?;
-    cfg.check_security(insecure, file)?;
+pub fn robot(cfg: &DeployConfig) -> Result<()> {
     let params = crate::net::load_params(&cfg.params)?;
     let mut config = FetchRos1Config::load(&cfg.robot.robot_config)?;
     if let Some(master) = &cfg.robot.ros_master {
@@ -194,9 +180,7 @@ pub fn robot(file: &Path, insecure: bool) -> Result<()> {
 
 /// The laptop: the planner with the file's method, as identity `laptop`, connected to
 /// `laptop.connect`; with `laptop.gateway` also the LLM gateway as identity `gateway`.
-pub fn laptop(file: &Path, insecure: bool) -> Result<()> {
-    let cfg = DeployConfig::load(file)?;
-    cfg.check_security(insecure, file)?;
+pub fn laptop(cfg: &DeployConfig) -> Result<()> {
     let params = graphs::params_for(&cfg.planner, &crate::net::load_params(&cfg.params)?);
     let stop = crate::net::shutdown_flag()?;
     let gateway = if cfg.laptop.gateway {
