@@ -54,6 +54,10 @@ enum Command {
     /// Which of a deployment's nodes are alive, the task and the base's safety status.
     #[command(after_help = "Example: cmar status --config config/deploy/fetch.toml")]
     Status(cmar_harness::operator::StatusArgs),
+    /// What the robot's memory store keeps (show), or forget it (clear).
+    #[command(subcommand)]
+    #[command(after_help = "Example: cmar memory show --config config/deploy/fetch.toml")]
+    Memory(cmar_harness::memory_cmd::MemoryCommand),
     /// The headless simulator behind the Fetch's ROS 1 topics, for `cmar up --bridge
     /// fetch-ros1` without a robot; ground truth on zenoh under `sim/**`.
     #[command(
@@ -147,8 +151,9 @@ enum BenchCommand {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                tracing_subscriber::EnvFilter::new("warn,cmar_runtime::memory=info")
+            }),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -165,6 +170,7 @@ fn main() -> ExitCode {
         Command::Deploy(cmd) => cmar_harness::roles::run(&cmd),
         Command::Task(args) => cmar_harness::operator::task(&args),
         Command::Status(args) => cmar_harness::operator::status(&args),
+        Command::Memory(cmd) => cmar_harness::memory_cmd::run(&cmd),
         Command::SimRos(args) => cmar_harness::sim_ros::run(&args),
         Command::Episode(args) => episode::run(&args),
         Command::Scene(cmd) => scene_cmd::run(&cmd),

@@ -3,8 +3,13 @@
 //! real roscore, perception, mapping, actuation), the ROS emulator and the example
 //! detector on the robot's side, `cmar deploy laptop` (the CMAR planner), then
 //! `cmar task remote` must end "done: found" and `cmar status` must see the five nodes
-//! and the task done; SIGINT stops both roles cleanly. A file without certificates is
+//! and the task; SIGINT stops both roles cleanly. A file without certificates is
 //! refused unless `--insecure`.
+//!
+//! Mid-search the laptop is killed (SIGKILL, as a crash) and started again: its planner
+//! takes back its objects, map and task from the robot's memory store and the same
+//! search ends found. `cmar memory show` lists what the store keeps, from the running
+//! deployment and offline, and `cmar memory clear` discards it.
 //!
 //! Without `roscore` or the venv's Python this prints why and passes, except under
 //! `CI=true`, where both must be there (`scripts/setup.sh` installs them).
@@ -42,6 +47,27 @@ impl Proc {
             .spawn()
             .unwrap_or_else(|e| panic!("starting {name}: {e}"));
         Self { child: Some(child) }
+    }
+
+    /// SIGKILL, as a crash: nothing is saved or closed.
+    fn kill(&mut self) {
+        let mut child = self.child.take().expect("running");
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+
+    /// Waits up to `limit` for the process to end by itself; its exit status.
+    fn wait_for(&mut self, limit: Duration) -> Option<bool> {
+        let child = self.child.as_mut().expect("running");
+        let started = std::time::Instant::now();
+        while started.elapsed() < limit {
+            if let Ok(Some(status)) = child.try_wait() {
+                self.child = None;
+                return Some(status.success());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        None
     }
 
     /// SIGINT, then its exit status (killed after 15 s).
@@ -104,10 +130,12 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
     let core = RosCore::start().expect("roscore");
     let endpoint = format!("tls/localhost:{}", common::free_port());
     let file = dir.join("deploy.toml");
+    let memory = dir.join("var/memory.redb");
     let deploy = format!(
         "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
-         ros_master = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
-        core.uri()
+         ros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
+        core.uri(),
+        memory.display()
     );
     std::fs::write(&file, &deploy).unwrap();
     let file_s = file.display().to_string();
@@ -129,7 +157,7 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
         text(&o)
     );
 
-    let names = ["robot", "sim-ros", "detector", "laptop"];
+    let names = ["robot", "sim-ros", "detector", "laptop", "task", "laptop2"];
     let mut robot = Proc::spawn(
         {
             let mut c = cmar();
@@ -186,36 +214,94 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
         &dir,
     );
 
-    // The operator, as the laptop: waits for the five nodes, sends the task, follows it.
-    let o = run(&[
-        "task",
-        "find",
-        "the",
-        "remote",
-        "--config",
-        &file_s,
-        "--timeout",
-        "300",
-    ]);
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success() && out.contains("done: found"),
-        "{}\n{}",
-        text(&o),
-        logs(&dir, &names)
-    );
-    eprintln!("{}", out.trim());
-
+    // The operator, as the laptop: waits for the five nodes, sends the task, follows it
+    // (its decisions on stderr, the end on stdout).
+    let mut task = {
+        let mut c = cmar();
+        c.args(["task", "find", "the", "remote", "--config", &file_s])
+            .args(["--timeout", "300"])
+            .stdout(File::create(dir.join("task.out")).unwrap());
+        let log = File::create(dir.join("task.log")).unwrap();
+        Proc {
+            child: Some(c.stderr(log).spawn().expect("cmar task runs")),
+        }
+    };
+    // Mid-search, once the first decision after the look-around is out and saved, the
+    // laptop crashes; a new one takes over from the robot's store.
+    let decided = |dir: &Path| {
+        std::fs::read_to_string(dir.join("task.log"))
+            .unwrap_or_default()
+            .lines()
+            .any(|l| l.starts_with("  1: "))
+    };
+    let started = std::time::Instant::now();
+    while !decided(&dir) && started.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(decided(&dir), "no first decision\n{}", logs(&dir, &names));
     let o = run(&["status", "--config", &file_s]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success()
             && out.contains("nodes: 5/5 alive")
-            && out.contains("task: done: found")
+            && out.contains("task: running")
             && out.contains("detector"),
         "{}\n{}",
         text(&o),
         logs(&dir, &names)
+    );
+    eprintln!("{}", out.trim());
+    laptop.kill();
+    let mut laptop = Proc::spawn(
+        {
+            let mut c = cmar();
+            c.args(["deploy", "laptop", "--config", &file_s]);
+            c
+        },
+        "laptop2",
+        &dir,
+    );
+    // How long after the crash an operator's `cmar status` hears the task again (the
+    // restarted planner, through the robot's router): measured, printed.
+    let killed = std::time::Instant::now();
+    let mut heard = None;
+    while heard.is_none()
+        && task
+            .child
+            .as_mut()
+            .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+    {
+        let o = run(&["status", "--config", &file_s, "--wait", "1"]);
+        if String::from_utf8_lossy(&o.stdout).contains("task: running") {
+            heard = Some(killed.elapsed());
+        }
+    }
+    eprintln!("after the laptop's crash, cmar status heard the task again after {heard:?}");
+    let ended = task.wait_for(Duration::from_secs(320));
+    let out = std::fs::read_to_string(dir.join("task.out")).unwrap_or_default();
+    assert!(
+        ended == Some(true) && out.contains("done: found"),
+        "task ended {ended:?}: {out}\n{}",
+        logs(&dir, &names)
+    );
+    eprintln!("{}", out.trim());
+    let restarted = std::fs::read_to_string(dir.join("laptop2.log")).unwrap();
+    let restored = restarted
+        .lines()
+        .find(|l| l.contains("memory restored"))
+        .unwrap_or_else(|| panic!("the new planner restored nothing\n{restarted}"));
+    assert!(
+        restored.contains("objects") && restored.contains("Running"),
+        "{restored}"
+    );
+    eprintln!("{restored}");
+
+    let o = run(&["memory", "show", "--config", &file_s]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("reasoning") && out.contains("instances"),
+        "{}",
+        text(&o)
     );
     eprintln!("{}", out.trim());
 
@@ -226,6 +312,22 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
     assert!(
         robot_log.contains("TLS, mutual authentication, access control"),
         "{robot_log}"
+    );
+    // With the robot stopped: the file itself, then forgotten.
+    let o = run(&["memory", "show", "--offline", "--config", &file_s]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("reasoning") && out.contains("Done"),
+        "{}",
+        text(&o)
+    );
+    let o = run(&["memory", "clear", "--config", &file_s]);
+    assert!(o.status.success() && !memory.exists(), "{}", text(&o));
+    let o = run(&["memory", "show", "--offline", "--config", &file_s]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("nothing saved"),
+        "{}",
+        text(&o)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -63,6 +63,9 @@ pub struct RobotRole {
     pub robot_config: PathBuf,
     /// The ROS master (overrides the topic map's `ros.master`).
     pub ros_master: Option<String>,
+    /// The robot's memory store (redb): what every node learnt, kept across restarts.
+    #[serde(default = "default_memory")]
+    pub memory: PathBuf,
 }
 
 /// The laptop's side: reasoning, and optionally the LLM gateway.
@@ -85,6 +88,9 @@ fn default_zenoh_dir() -> PathBuf {
 }
 fn default_planner() -> String {
     "cmar".into()
+}
+fn default_memory() -> PathBuf {
+    "var/memory.redb".into()
 }
 fn default_robot_config() -> PathBuf {
     "config/robots/fetch-ros1.toml".into()

@@ -15,6 +15,8 @@ pub mod hardware;
 pub mod houses;
 pub mod instructions;
 pub mod llm_gateway;
+pub mod memory_cmd;
+pub mod memory_store;
 pub mod net;
 pub mod operator;
 pub mod pybullet;

@@ -20,6 +20,7 @@ use zenoh::Wait;
 
 use crate::deploy_config::{DeployConfig, DeployFile};
 use crate::graphs;
+use crate::memory_store::{self, MemoryStore};
 use crate::secure::{GATEWAY, LAPTOP, ROBOT};
 
 /// The node that runs the planner, on the laptop.
@@ -82,9 +83,13 @@ pub fn graph_names(params: &Params, method: &str) -> Result<Vec<String>> {
     Ok(graphs::graph_of(&keys, &nodes)?.1)
 }
 
+/// How often a deployed node saves its memory when it changed.
+const SAVE_MEMORY_EVERY: Duration = Duration::from_millis(500);
+
 fn wall_clock() -> RunOptions {
     RunOptions {
         clock: Clock::WallClock,
+        memory_every: Some(SAVE_MEMORY_EVERY),
         ..RunOptions::default()
     }
 }
@@ -132,6 +137,8 @@ fn supervise(handles: Vec<NodeHandle>, stop: &AtomicBool, role: &str) -> Result<
 /// mapping and actuation, as identity `robot`.
 pub fn robot(cfg: &DeployConfig) -> Result<()> {
     let params = crate::net::load_params(&cfg.params)?;
+    // First: a store this build cannot read stops the robot before anything moves.
+    let store = Arc::new(MemoryStore::open(&cfg.robot.memory)?);
     let mut config = FetchRos1Config::load(&cfg.robot.robot_config)?;
     if let Some(master) = &cfg.robot.ros_master {
         config.ros.master = master.clone();
@@ -150,6 +157,15 @@ pub fn robot(cfg: &DeployConfig) -> Result<()> {
     );
     let net = cfg.net(&cfg.robot_local_endpoint(), ROBOT);
     let keys = Keys::new(&params.robot.id)?;
+    let store_session = zenoh::open(crate::net::peer_config(&net)?)
+        .wait()
+        .map_err(|e| anyhow!("opening the memory store's session: {e}"))?;
+    let served = memory_store::serve(&store_session, &keys, store.clone())?;
+    eprintln!(
+        "cmar deploy robot: memory store {} ({} nodes' memory kept)",
+        store.path().display(),
+        store.all()?.len()
+    );
     let (mut shell, link) = Shell::start(config.clone())?;
     eprintln!(
         "cmar deploy robot: bridge joined the ROS master at {} as /{}",
@@ -171,6 +187,10 @@ pub fn robot(cfg: &DeployConfig) -> Result<()> {
     let result = supervise(handles, &stop, "robot");
     shell.stop();
     eprintln!("cmar deploy robot: {}", shell.counters.summary());
+    // The nodes have saved their last memory; then the store goes.
+    std::thread::sleep(Duration::from_millis(200));
+    drop(served);
+    let _ = store_session.close().wait();
     router
         .close()
         .wait()

@@ -59,6 +59,7 @@ pub fn access_control(robot: &str) -> Value {
         "task/request",
         "tick/**",
         "diag/**",
+        "memory/**",
     ]);
     let laptop_keys = own(&[
         "reasoning/**",
@@ -67,6 +68,7 @@ pub fn access_control(robot: &str) -> Value {
         "safety/estop",
         "tick/**",
         "diag/**",
+        "memory/reasoning",
     ]);
     let read = [
         "declare_subscriber",
@@ -84,7 +86,7 @@ pub fn access_control(robot: &str) -> Value {
             rule("gateway-read", &read, &["ingress", "egress"], llm()),
             rule("gateway-deliver", &["put", "delete", "reply"], &["egress"], llm()),
             rule("robot-publish", put, ingress, robot_keys),
-            rule("robot-serve", &["declare_queryable", "reply"], ingress, own(&["map/**", "sim/**"])),
+            rule("robot-serve", &["declare_queryable", "reply"], ingress, own(&["map/**", "sim/**", "memory/**"])),
             rule("laptop-publish", put, ingress, laptop_keys),
             rule(
                 "gateway-serve",

@@ -18,6 +18,6 @@ pub mod perceive;
 pub use camera::{optical_pose, CameraModel};
 pub use error::PerceptionError;
 pub use labels::{SurfaceClass, FLOOR, WALL};
-pub use memory::{Instance, ObjectMemory};
+pub use memory::{Instance, ObjectMemory, MEMORY_VERSION};
 pub use node::PerceptionNode;
 pub use perceive::{Perception, SeenRule};

@@ -1,12 +1,18 @@
 //! The instance memory: everything perception has ever learnt about each instance id,
 //! kept in id order (a `BTreeMap`) so that every output built from it is deterministic.
+//! It is what perception saves to the robot's store and takes back after a restart.
 
 use std::collections::BTreeMap;
 
+use cmar_msgs::codec::{decode_value, encode_value};
 use cmar_msgs::{Aabb3, ObservedObject};
+use serde::{Deserialize, Serialize};
+
+/// The layout of a saved [`ObjectMemory`]; a change of any field is a new version.
+pub const MEMORY_VERSION: u16 = 1;
 
 /// One remembered instance.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Instance {
     pub category: String,
     /// World box grown from every point ever observed (and every box a view showed).
@@ -28,7 +34,7 @@ pub const FIRST_UNTRACKED: u32 = 1 << 31;
 /// this margin, holds the detection's centre (the nearest such one).
 const ASSOCIATION_MARGIN_M: f64 = 0.3;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObjectMemory {
     instances: BTreeMap<u32, Instance>,
     next_untracked: u32,
@@ -46,6 +52,41 @@ impl Default for ObjectMemory {
 impl ObjectMemory {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The bytes saved at [`MEMORY_VERSION`].
+    pub fn encode(&self) -> Result<Vec<u8>, String> {
+        encode_value(self)
+    }
+
+    /// A saved memory read back whole, or why not: another version, bytes that do not
+    /// decode, or a box with a NaN.
+    pub fn decode(version: u16, bytes: &[u8]) -> Result<Self, String> {
+        if version != MEMORY_VERSION {
+            return Err(format!(
+                "perception's memory is version {version}; this build reads version \
+                 {MEMORY_VERSION}"
+            ));
+        }
+        let m: Self = decode_value(bytes).map_err(|e| format!("perception's memory: {e}"))?;
+        for (id, inst) in &m.instances {
+            if inst
+                .bbox
+                .min
+                .iter()
+                .chain(&inst.bbox.max)
+                .any(|v| v.is_nan())
+            {
+                return Err(format!("perception's memory: instance {id} has a NaN box"));
+            }
+        }
+        Ok(m)
+    }
+
+    /// One line for logs and `cmar memory show`.
+    pub fn summary(&self) -> String {
+        let seen = self.instances.values().filter(|i| i.seen).count();
+        format!("{} instances, {seen} seen", self.instances.len())
     }
 
     pub fn get(&self, instance: u32) -> Option<&Instance> {
@@ -155,5 +196,28 @@ mod tests {
         assert_eq!(b, FIRST_UNTRACKED + 1);
         let c = m.associate("mug", &boxed([2.0; 3], [2.1; 3]));
         assert_eq!(c, FIRST_UNTRACKED + 2);
+    }
+
+    #[test]
+    fn a_saved_memory_reads_back_whole_or_not_at_all() {
+        let mut m = ObjectMemory::new();
+        let a = m.associate("mug", &boxed([0.0; 3], [0.1; 3]));
+        let inst = m.entry(a, "mug");
+        inst.bbox = boxed([0.0; 3], [0.1; 3]);
+        inst.seen = true;
+        m.entry(5, "fridge").openable = true;
+        let bytes = m.encode().unwrap();
+        let back = ObjectMemory::decode(MEMORY_VERSION, &bytes).unwrap();
+        assert_eq!(back, m);
+        assert_eq!(back.summary(), "2 instances, 1 seen");
+        // The untracked ids go on where they were.
+        let mut back = back;
+        assert_eq!(
+            back.associate("bowl", &boxed([5.0; 3], [5.1; 3])),
+            FIRST_UNTRACKED + 1
+        );
+        let err = ObjectMemory::decode(MEMORY_VERSION + 1, &bytes).unwrap_err();
+        assert!(err.contains("version 2"), "{err}");
+        assert!(ObjectMemory::decode(MEMORY_VERSION, &bytes[..bytes.len() - 1]).is_err());
     }
 }

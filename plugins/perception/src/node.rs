@@ -11,9 +11,10 @@ use std::sync::Arc;
 
 use cmar_msgs::{CameraFrame, ContainerView, Detections, Keys, Msg, Pose2};
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
-use tracing::debug;
+use tracing::{debug, warn};
 
 use crate::camera::CameraModel;
+use crate::memory::{ObjectMemory, MEMORY_VERSION};
 use crate::perceive::{Perception, SeenRule};
 
 /// Frames kept for detections still to come: at 15 Hz, half a second of detector lag.
@@ -148,5 +149,22 @@ impl Node for PerceptionNode {
         let excess = self.frames.len().saturating_sub(FRAMES_KEPT);
         self.frames.drain(..excess);
         first_error.map_or(Ok(()), Err)
+    }
+
+    fn memory(&self) -> Option<(u16, Vec<u8>)> {
+        match self.core.memory().encode() {
+            Ok(bytes) => Some((MEMORY_VERSION, bytes)),
+            Err(e) => {
+                warn!("perception's memory cannot be encoded: {e}");
+                None
+            }
+        }
+    }
+
+    fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {
+        let memory = ObjectMemory::decode(version, bytes).map_err(NodeError::Failed)?;
+        let summary = memory.summary();
+        self.core.restore_memory(memory);
+        Ok(summary)
     }
 }

@@ -48,6 +48,11 @@ impl Perception {
         &self.memory
     }
 
+    /// Replaces what is remembered (a memory restored after a restart).
+    pub fn restore_memory(&mut self, memory: ObjectMemory) {
+        self.memory = memory;
+    }
+
     /// A simulated frame through its ground-truth detections (`ground_truth`): what the
     /// node does when a simulator bridge publishes both.
     pub fn observe_frame(

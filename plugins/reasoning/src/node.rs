@@ -478,6 +478,21 @@ impl Node for PlannerNode {
         }
         Ok(())
     }
+
+    fn memory(&self) -> Option<(u16, Vec<u8>)> {
+        match self.save_memory() {
+            Ok(bytes) => Some((MEMORY_VERSION, bytes)),
+            Err(e) => {
+                warn!("the planner's memory cannot be encoded: {e}");
+                None
+            }
+        }
+    }
+
+    fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {
+        let m = PlannerMemory::decode(version, bytes).map_err(NodeError::Failed)?;
+        Ok(self.take_memory(m))
+    }
 }
 
 /// `PathOracle` over `map/path` queries from this tick's context, cached per decision
@@ -525,5 +540,8 @@ impl PathOracle for QueryOracle<'_, '_> {
     }
 }
 
+mod memory;
 #[cfg(test)]
 mod tests;
+
+pub use memory::{PlannerMemory, VERSION as MEMORY_VERSION};

@@ -6,6 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use cmar_msgs::{Frontier, MapTopology, ObservedObject, PathGoal, Pose2, TargetSpec, TaskKind};
 
 use crate::oracle::{OracleError, PathOracle};
@@ -15,7 +17,7 @@ use crate::target::{first_seen_target, matches_target};
 pub const NOTHING_LEFT: &str = "nothing left to explore";
 
 /// A macro action (the paper's §III-B action space, minus area inspection for now).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Action {
     /// Drive to a frontier centre.
     Explore { centre: [f64; 2] },
@@ -78,7 +80,7 @@ impl Decision {
 }
 
 /// How one executed high-level step ended.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Outcome {
     Succeeded,
     Failed(String),
@@ -86,7 +88,7 @@ pub enum Outcome {
 
 /// One executed step, kept for planners that reason over their history (MoMa-LLM shows
 /// the last five).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord {
     pub step: u32,
     pub action: Action,
@@ -95,7 +97,7 @@ pub struct StepRecord {
 
 /// Targets not to propose again: failed ones, and finished ones (an explored frontier
 /// that is still on the map, an inspected receptacle).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Blacklist {
     objects: BTreeSet<u32>,
     points: Vec<[f64; 2]>,

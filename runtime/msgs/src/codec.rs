@@ -117,6 +117,23 @@ pub(crate) fn bincode_options() -> impl Options {
         .with_little_endian()
 }
 
+/// A node's own state in the contract's bincode layout (the bytes of a `NodeMemory`).
+pub fn encode_value<T: Serialize>(value: &T) -> Result<Vec<u8>, String> {
+    bincode_options()
+        .serialize(value)
+        .map_err(|e| e.to_string())
+}
+
+/// Reads back [`encode_value`]'s bytes, every length bounded by the bytes there are and
+/// nothing left over.
+pub fn decode_value<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+    bincode_options()
+        .with_limit(bytes.len() as u64)
+        .reject_trailing_bytes()
+        .deserialize(bytes)
+        .map_err(|e| e.to_string())
+}
+
 #[derive(Serialize)]
 struct WireOut<'a, T> {
     tick: u64,
@@ -180,6 +197,7 @@ pub fn encode(s: &Stamped, format: Format) -> Result<(WireEncoding, Vec<u8>), Co
         Msg::Detections(b) => enc(s, b.as_ref(), format),
         Msg::HeadCommand(b) => enc(s, b, format),
         Msg::JointState(b) => enc(s, b, format),
+        Msg::NodeMemory(b) => enc(s, b, format),
     }?;
     Ok((WireEncoding::new(format, s.msg.schema()), bytes))
 }
@@ -270,6 +288,7 @@ pub fn decode(
         Schema::Detections => dec(bytes, enc, |b: Detections| Msg::Detections(Arc::new(b))),
         Schema::HeadCommand => dec(bytes, enc, Msg::HeadCommand),
         Schema::JointState => dec(bytes, enc, Msg::JointState),
+        Schema::NodeMemory => dec(bytes, enc, Msg::NodeMemory),
     }
 }
 

@@ -30,6 +30,7 @@
 //! | `tick/<node>`                | TickDone          | every node             |
 //! | `diag/<name>`                | Blob              | tests and benchmarks   |
 //! | `alive/<node>`               | liveliness token  | every node             |
+//! | `memory/<node>`              | NodeMemory        | nodes that keep memory; the robot's store serves it back |
 //!
 //! Edge services live outside the robot: `cmar/llm/<name>/chat`, `cmar/llm/<name>/alive`.
 
@@ -68,10 +69,11 @@ pub enum Schema {
     Detections,
     HeadCommand,
     JointState,
+    NodeMemory,
 }
 
 impl Schema {
-    pub const ALL: [Schema; 25] = [
+    pub const ALL: [Schema; 26] = [
         Schema::CameraFrame,
         Schema::Odometry,
         Schema::ContainerView,
@@ -97,6 +99,7 @@ impl Schema {
         Schema::Detections,
         Schema::HeadCommand,
         Schema::JointState,
+        Schema::NodeMemory,
     ];
 
     /// The schema's name on the wire, e.g. `cmar.Odometry`.
@@ -127,6 +130,7 @@ impl Schema {
             Schema::Detections => "cmar.Detections",
             Schema::HeadCommand => "cmar.HeadCommand",
             Schema::JointState => "cmar.JointState",
+            Schema::NodeMemory => "cmar.NodeMemory",
         }
     }
 
@@ -315,6 +319,14 @@ impl Keys {
     pub fn alive_all(&self) -> String {
         self.key("alive/*")
     }
+    /// Where `node`'s memory is saved to, and asked back from, the robot's store.
+    pub fn memory(&self, node: &str) -> Result<String, InvalidId> {
+        check_id(node)?;
+        Ok(self.key(&format!("memory/{node}")))
+    }
+    pub fn memory_all(&self) -> String {
+        self.key("memory/*")
+    }
 
     /// The node name inside a `tick/<node>` or `alive/<node>` key of this robot.
     pub fn node_of<'a>(&self, key: &'a str, kind: &str) -> Option<&'a str> {
@@ -344,6 +356,7 @@ impl Keys {
         match head {
             "tick" => Some(Schema::TickDone),
             "diag" => Some(Schema::Blob),
+            "memory" => Some(Schema::NodeMemory),
             _ => None,
         }
     }

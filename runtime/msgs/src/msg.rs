@@ -34,6 +34,7 @@ pub enum Msg {
     Detections(Arc<Detections>),
     HeadCommand(HeadCommand),
     JointState(JointState),
+    NodeMemory(NodeMemory),
 }
 
 impl Msg {
@@ -64,6 +65,7 @@ impl Msg {
             Msg::Detections(_) => Schema::Detections,
             Msg::HeadCommand(_) => Schema::HeadCommand,
             Msg::JointState(_) => Schema::JointState,
+            Msg::NodeMemory(_) => Schema::NodeMemory,
         }
     }
 }

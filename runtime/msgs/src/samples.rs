@@ -257,6 +257,12 @@ pub fn sample(schema: Schema) -> Msg {
             tilt: -0.35,
             torso: 0.2,
         }),
+        Schema::NodeMemory => Msg::NodeMemory(NodeMemory {
+            node: "reasoning".into(),
+            version: 1,
+            saved_unix_ms: 1_766_000_000_000,
+            bytes: vec![9, 8, 7].into(),
+        }),
         Schema::Safety => Msg::Safety(Safety {
             stamp: 12.5,
             stopped: true,
@@ -452,6 +458,15 @@ pub fn broken(schema: Schema) -> Vec<(Msg, &'static str)> {
                 reason: String::new(),
             }),
             "stamp is NaN",
+        )],
+        Schema::NodeMemory => vec![(
+            Msg::NodeMemory(NodeMemory {
+                node: String::new(),
+                version: 1,
+                saved_unix_ms: 0,
+                bytes: Default::default(),
+            }),
+            "node is empty",
         )],
         Schema::PlanDecision
         | Schema::SceneGraph

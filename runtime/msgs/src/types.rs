@@ -561,6 +561,19 @@ pub struct GroundTruth {
     pub finished: bool,
 }
 
+/// What one node knows and must not lose on a restart (its map, its objects, its task),
+/// saved to the robot's store on `memory/<node>` and served back from there when the node
+/// starts again. `bytes` are the node's own encoding of its knowledge, at `version`; a
+/// node refuses a version it cannot read rather than load part of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeMemory {
+    pub node: String,
+    pub version: u16,
+    /// Milliseconds since the Unix epoch when the node saved it.
+    pub saved_unix_ms: u64,
+    pub bytes: Bytes,
+}
+
 /// Opaque bytes on a diagnostic key (benchmarks, tests).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Blob {

@@ -37,6 +37,8 @@ pub fn check(msg: &Msg) -> Result<(), String> {
             stamp(j.stamp)?;
             all_finite("joints", &[j.pan, j.tilt, j.torso])
         }
+        Msg::NodeMemory(m) if m.node.is_empty() => Err("node is empty".into()),
+        Msg::NodeMemory(_) => Ok(()),
         Msg::PlanDecision(_)
         | Msg::SceneGraph(_)
         | Msg::Articulate(_)

@@ -189,4 +189,21 @@ pub trait Node: Send {
     fn is_idle(&self) -> bool {
         false
     }
+
+    /// What the node knows that must outlive its process (its memory of the house, its
+    /// task), in its own encoding at `(version, bytes)`; None for a node that keeps
+    /// nothing. Executors that persist memory save it when it changes.
+    fn memory(&self) -> Option<(u16, Vec<u8>)> {
+        None
+    }
+
+    /// Takes back what [`Node::memory`] gave, all or nothing: a version or bytes the node
+    /// cannot read leave it as it was and are refused naming why. Returns a line saying
+    /// what was restored.
+    fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {
+        let _ = bytes;
+        Err(NodeError::Failed(format!(
+            "this node keeps no memory (got version {version})"
+        )))
+    }
 }

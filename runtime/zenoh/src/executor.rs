@@ -20,6 +20,7 @@ use zenoh::query::Query;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
+use crate::memory::MemoryLink;
 use crate::scheduler::{Clock, TickScheduler};
 use crate::wire::{to_wire, RejectLog};
 
@@ -35,6 +36,10 @@ pub struct RunOptions {
     /// How long a query from the node may wait for its reply.
     pub query_timeout: Duration,
     pub clock: Clock,
+    /// Keep the node's memory in the robot's store (`memory/<node>`): restored when the
+    /// node starts, saved at most this often when it changed. None in runs that start
+    /// from nothing by design (episodes, benchmarks).
+    pub memory_every: Option<Duration>,
 }
 
 impl Default for RunOptions {
@@ -42,6 +47,7 @@ impl Default for RunOptions {
         Self {
             query_timeout: Duration::from_secs(10),
             clock: Clock::Simulated,
+            memory_every: None,
         }
     }
 }
@@ -172,6 +178,7 @@ struct Shell {
     alive: BTreeMap<String, bool>,
     node_errors: u64,
     halted: bool,
+    memory: Option<MemoryLink>,
     // Held for their lifetime: dropping them undeclares them.
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _queryables: Vec<zenoh::query::Queryable<()>>,
@@ -191,7 +198,7 @@ fn forward_sample(tx: Sender<Event>) -> impl Fn(zenoh::sample::Sample) + Send + 
 
 impl Shell {
     fn new(
-        node: Box<dyn Node>,
+        mut node: Box<dyn Node>,
         graph: Arc<Graph>,
         keys: Keys,
         session: Session,
@@ -263,6 +270,10 @@ impl Shell {
             })
             .wait()
             .map_err(|e| z("watching liveliness of", &keys.alive_all(), e))?;
+        let memory = match options.memory_every {
+            Some(every) => MemoryLink::start(&session, &keys, &mut *node, every)?,
+            None => None,
+        };
         let alive_key = keys.alive(&name)?;
         // Declared last: once peers see the token, every subscription above is in place.
         let token = session
@@ -292,6 +303,7 @@ impl Shell {
             alive: BTreeMap::new(),
             node_errors: 0,
             halted: false,
+            memory,
             _subscribers: subscribers,
             _queryables: queryables,
             _liveliness: vec![liveliness],
@@ -323,6 +335,9 @@ impl Shell {
                 ticks += 1;
             }
             self.serve_ready_queries();
+            if let Some(memory) = self.memory.as_mut() {
+                memory.poll(&self.session, &mut *self.node)?;
+            }
             // A source paces itself (is_idle): poll it often; others wake on input.
             let wait = if self.graph.is_source(self.me) { 1 } else { 50 };
             match self.events.recv_timeout(Duration::from_millis(wait)) {
@@ -334,6 +349,9 @@ impl Shell {
             while let Ok(event) = self.events.try_recv() {
                 self.handle(event);
             }
+        }
+        if let Some(memory) = self.memory.as_mut() {
+            memory.flush(&mut *self.node);
         }
         info!(node = %self.name, ticks, dropped = self.rejects.total(), "down");
         let report = RunReport {

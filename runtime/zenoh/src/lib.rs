@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod executor;
+pub mod memory;
 pub mod observer;
 pub mod scheduler;
 pub mod service;

@@ -563,3 +563,68 @@ fn planners_are_found_by_name() {
         Err(UnknownPlanner::NoReasoner(..))
     ));
 }
+
+#[test]
+fn a_restarted_planner_takes_back_its_objects_map_and_task_all_or_nothing() {
+    let k = keys();
+    let mut port = NoPort;
+    let mut ctx = Ctx::new(0, &mut port);
+    let mut before = PlannerNode::greedy(k.clone(), &Params::default());
+    let request = TaskRequest {
+        task: TaskKind::Ios,
+        target: TargetSpec::Category("apple".into()),
+        step_limit: 50,
+    };
+    let topology = MapTopology {
+        explored_fraction: 0.25,
+        ..Default::default()
+    };
+    for (key, msg) in [
+        (k.task_request(), Msg::TaskRequest(request.clone())),
+        (
+            k.objects(),
+            Msg::ObjectObservations(ObjectObservations {
+                stamp: 0.1,
+                robot: Pose2::default(),
+                objects: vec![object(3, "fridge", true), object(4, "mug", false)],
+                container_view: None,
+            }),
+        ),
+        (k.topology(), Msg::MapTopology(Arc::new(topology.clone()))),
+    ] {
+        before.on_input(&input(key, 0, msg), &mut ctx).unwrap();
+    }
+    // The look-around goes out: the task has started.
+    before.on_tick(&mut ctx).unwrap();
+    let (version, bytes) = before.memory().expect("the planner keeps memory");
+
+    let mut after = PlannerNode::greedy(k.clone(), &Params::default());
+    let what = after.restore(version, &bytes).unwrap();
+    assert!(what.starts_with("2 objects"), "{what}");
+    assert_eq!(after.objects, before.objects);
+    assert_eq!(after.topology.as_deref(), Some(&topology));
+    let task = after.task.as_ref().expect("the task is restored");
+    assert_eq!(task.request, request);
+    assert!(
+        matches!(task.phase, Phase::Ready),
+        "goes on from its next decision"
+    );
+    assert!(
+        after.next_goal > before.next_goal,
+        "goal ids are never reused"
+    );
+    // Saving what was restored gives the same knowledge back.
+    let mut again = PlannerNode::greedy(k.clone(), &Params::default());
+    again.restore(version, &after.memory().unwrap().1).unwrap();
+    assert_eq!(again.objects, before.objects);
+
+    // Another version, or bytes cut short: refused, the node left as it was.
+    let mut fresh = PlannerNode::greedy(k, &Params::default());
+    let err = fresh.restore(version + 1, &bytes).unwrap_err().to_string();
+    assert!(
+        err.contains("version 2") && err.contains("reads version 1"),
+        "{err}"
+    );
+    assert!(fresh.restore(version, &bytes[..bytes.len() - 3]).is_err());
+    assert!(fresh.objects.is_empty() && fresh.task.is_none() && fresh.topology.is_none());
+}
