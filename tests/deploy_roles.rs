@@ -299,7 +299,10 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
     let o = run(&["memory", "show", "--config", &file_s]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
-        o.status.success() && out.contains("reasoning") && out.contains("instances"),
+        o.status.success()
+            && out.contains("reasoning")
+            && out.contains("instances")
+            && out.contains("m² explored"),
         "{}",
         text(&o)
     );

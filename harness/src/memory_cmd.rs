@@ -6,6 +6,7 @@
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Result};
+use cmar_mapping::MapMemory;
 use cmar_msgs::{Keys, Msg, NodeMemory, Schema, Stamped};
 use cmar_perception::ObjectMemory;
 use cmar_reasoning::node::PlannerMemory;
@@ -40,7 +41,7 @@ pub struct ShowArgs {
 
 #[derive(clap::Args, Clone, Debug)]
 pub struct ClearArgs {
-    /// Forget only this node's memory (reasoning, perception).
+    /// Forget only this node's memory (reasoning, perception, mapping).
     #[arg(long)]
     pub node: Option<String>,
     #[command(flatten)]
@@ -135,6 +136,7 @@ pub fn describe(m: &NodeMemory) -> String {
     let read = match m.node.as_str() {
         "reasoning" => PlannerMemory::decode(m.version, &m.bytes).map(|p| p.summary()),
         "perception" => ObjectMemory::decode(m.version, &m.bytes).map(|o| o.summary()),
+        "mapping" => MapMemory::decode(m.version, &m.bytes).map(|g| g.summary()),
         _ => Ok(String::from("(no reader for this node)")),
     };
     read.unwrap_or_else(|e| format!("UNREADABLE: {e}"))

@@ -105,7 +105,14 @@ fn cm(z: f64) -> u8 {
 
 impl Bev {
     pub fn new(cfg: BevConfig, centre: [f64; 2]) -> Self {
-        let geom = GridGeometry::centred(centre, cfg.resolution, cfg.extent_m);
+        Self::with_geometry(
+            cfg,
+            GridGeometry::centred(centre, cfg.resolution, cfg.extent_m),
+        )
+    }
+
+    /// An unexplored grid over `geom` (a map restored where it was).
+    pub fn with_geometry(cfg: BevConfig, geom: GridGeometry) -> Self {
         let n = geom.len();
         Self {
             cfg,
@@ -170,6 +177,15 @@ impl Bev {
     #[inline]
     pub fn is_wall(&self, index: usize) -> bool {
         self.walls[index]
+    }
+
+    /// Heights (cm) at which an occupied cell's obstacle was seen.
+    pub fn span(&self, index: usize) -> [u8; 2] {
+        self.spans[index]
+    }
+
+    pub(crate) fn set_span(&mut self, index: usize, span: [u8; 2]) {
+        self.spans[index] = span;
     }
 
     /// Within the inflated radius of an occupied cell: the planner may not enter.

@@ -24,6 +24,7 @@ use crate::bev::{Bev, BevConfig, FrameStats};
 use crate::error::MapError;
 use crate::footprints::SharedRegions;
 use crate::frontier::{clusters, label_clusters, Cluster, FrontierScratch};
+use crate::memory::MapMemory;
 use crate::planner::{Goal, Planner};
 use crate::rooms::RoomSegmentation;
 use crate::topology::{ObjectPlace, Topology};
@@ -119,6 +120,39 @@ impl Mapper {
 
     pub fn bev(&self) -> Option<&Bev> {
         self.bev.as_ref()
+    }
+
+    /// What a restarted mapper needs to go on with this map (`memory`).
+    pub fn memory(&self) -> MapMemory {
+        MapMemory {
+            grid: self.bev.as_ref().and_then(Bev::memory),
+            objects: self.objects.clone(),
+            meta: self.meta.clone(),
+            door_open: self.door_open.clone(),
+            robot: self.robot,
+        }
+    }
+
+    /// Replaces this mapper's map and objects with `m`, checked whole first; the
+    /// topology is built again at the next update.
+    pub fn restore(&mut self, m: MapMemory) -> Result<(), String> {
+        let bev = match &m.grid {
+            Some(g) => Some(Bev::from_memory(self.cfg.bev, g)?),
+            None => None,
+        };
+        let finite = |b: &Aabb3| b.min.iter().chain(&b.max).all(|v| v.is_finite());
+        if let Some((id, _)) = m.objects.iter().find(|(_, b)| !finite(b)) {
+            return Err(format!("the saved box of object {id} is not finite"));
+        }
+        self.bev = bev;
+        self.objects = m.objects;
+        self.meta = m.meta;
+        self.door_open = m.door_open;
+        self.robot = m.robot;
+        self.objects_revision += 1;
+        self.topo = None;
+        self.topo_revision = None;
+        Ok(())
     }
 
     /// The map, created centred on `centre` if there is none yet.

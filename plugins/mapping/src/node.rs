@@ -10,6 +10,7 @@ use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
 use tracing::debug;
 
 use crate::mapper::{MapConfig, Mapper};
+use crate::memory::{MapMemory, MEMORY_VERSION};
 
 pub struct MappingNode {
     frame_key: String,
@@ -132,5 +133,18 @@ impl Node for MappingNode {
             Some(other) => Err(NodeError::unexpected(key, other)),
             None => Err(NodeError::Failed("path query without a PathRequest".into())),
         }
+    }
+
+    fn memory(&self) -> Option<(u16, Vec<u8>)> {
+        cmar_node::memory_of(Self::NAME, MEMORY_VERSION, self.mapper.memory().encode())
+    }
+
+    fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {
+        let m = MapMemory::decode(version, bytes).map_err(NodeError::Failed)?;
+        let summary = m.summary();
+        let pose = m.robot;
+        self.mapper.restore(m).map_err(NodeError::Failed)?;
+        self.pose = pose;
+        Ok(summary)
     }
 }

@@ -272,3 +272,52 @@ fn each_cells_traversal_follows_the_cells_and_the_inflation() {
         }
     }
 }
+
+#[test]
+fn a_map_restored_from_its_memory_is_the_same_map_to_every_layer() {
+    let params = Params::default();
+    let mut scene = Scene::new();
+    scene.add(10, "wall", [2.0, -3.0, 0.0], [2.1, 3.0, 2.5]);
+    scene.add(11, "cupboard", [1.0, 0.8, 0.0], [1.4, 1.2, 0.9]);
+    let mut mapper = Mapper::new(MapConfig::from_params(&params));
+    mapper.set_robot(Pose2::default());
+    for yaw in [0.0, 0.6, -0.6] {
+        let frame = scene.render(&params, head_pose(&params, 0.0, 0.0, yaw), 1);
+        mapper.integrate_frame(&frame).unwrap();
+    }
+    let saved = mapper.memory();
+    let bytes = saved.encode().unwrap();
+    let mut back = Mapper::new(MapConfig::from_params(&params));
+    back.restore(cmar_mapping::MapMemory::decode(cmar_mapping::MEMORY_VERSION, &bytes).unwrap())
+        .unwrap();
+    let (a, b) = (mapper.bev().unwrap(), back.bev().unwrap());
+    assert_eq!(a.geometry(), b.geometry());
+    assert_eq!(a.cells(), b.cells());
+    assert_eq!(a.explored_cells(), b.explored_cells());
+    assert_eq!(a.bounds(), b.bounds());
+    for i in 0..a.geometry().len() {
+        assert_eq!(a.is_wall(i), b.is_wall(i), "wall {i}");
+        assert_eq!(a.inflated(i), b.inflated(i), "inflation {i}");
+        assert_eq!(a.traversal(i), b.traversal(i), "passage {i}");
+        if a.cell(i) == Cell::Occupied {
+            assert_eq!(a.span(i), b.span(i), "heights {i}");
+        }
+    }
+    assert!(a.cells().iter().filter(|&&c| c == Cell::Occupied).count() > 30);
+    assert_eq!(
+        back.memory(),
+        saved,
+        "saving what was restored gives the same memory"
+    );
+
+    // Made with another resolution: refused whole, the mapper left as it was.
+    let mut coarse = params.clone();
+    coarse.map.resolution *= 2.0;
+    let mut other = Mapper::new(MapConfig::from_params(&coarse));
+    let err = other.restore(saved.clone()).unwrap_err();
+    assert!(err.contains("the parameters make"), "{err}");
+    assert!(other.bev().is_none());
+    let err =
+        cmar_mapping::MapMemory::decode(cmar_mapping::MEMORY_VERSION + 1, &bytes).unwrap_err();
+    assert!(err.contains("version 2"), "{err}");
+}

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use cmar_msgs::{CameraFrame, ContainerView, Detections, Keys, Msg, Pose2};
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
-use tracing::{debug, warn};
+use tracing::debug;
 
 use crate::camera::CameraModel;
 use crate::memory::{ObjectMemory, MEMORY_VERSION};
@@ -152,13 +152,7 @@ impl Node for PerceptionNode {
     }
 
     fn memory(&self) -> Option<(u16, Vec<u8>)> {
-        match self.core.memory().encode() {
-            Ok(bytes) => Some((MEMORY_VERSION, bytes)),
-            Err(e) => {
-                warn!("perception's memory cannot be encoded: {e}");
-                None
-            }
-        }
+        cmar_node::memory_of(Self::NAME, MEMORY_VERSION, self.core.memory().encode())
     }
 
     fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {

@@ -480,13 +480,7 @@ impl Node for PlannerNode {
     }
 
     fn memory(&self) -> Option<(u16, Vec<u8>)> {
-        match self.save_memory() {
-            Ok(bytes) => Some((MEMORY_VERSION, bytes)),
-            Err(e) => {
-                warn!("the planner's memory cannot be encoded: {e}");
-                None
-            }
-        }
+        cmar_node::memory_of(Self::NAME, MEMORY_VERSION, self.save_memory())
     }
 
     fn restore(&mut self, version: u16, bytes: &[u8]) -> Result<String, NodeError> {

@@ -12,5 +12,5 @@ pub mod params;
 
 pub use graph::{Graph, GraphError};
 pub use lockstep::Lockstep;
-pub use node::{Ctx, Input, Node, NodeError, NodeSpec, QueryError, QueryPort, Role};
+pub use node::{memory_of, Ctx, Input, Node, NodeError, NodeSpec, QueryError, QueryPort, Role};
 pub use params::{Params, ParamsError};

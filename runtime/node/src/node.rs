@@ -159,6 +159,22 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// What [`Node::memory`] returns for a node's knowledge encoded at `version`; a memory
+/// that cannot be encoded is logged (naming `node`) and not saved.
+pub fn memory_of(
+    node: &str,
+    version: u16,
+    encoded: Result<Vec<u8>, String>,
+) -> Option<(u16, Vec<u8>)> {
+    match encoded {
+        Ok(bytes) => Some((version, bytes)),
+        Err(e) => {
+            tracing::warn!(node, "the memory cannot be encoded: {e}");
+            None
+        }
+    }
+}
+
 /// A unit of robot logic: synchronous, deterministic, no zenoh types.
 ///
 /// At every tick the executor delivers the node's inputs for the tick in (tick, key,
