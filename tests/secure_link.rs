@@ -117,6 +117,35 @@ fn tls_with_mutual_authentication_and_access_control_between_robot_and_laptop() 
         .is_none(),
         "the router let the robot publish a plan"
     );
+    // The laptop keeps its planner's memory in the robot's store, and no other node's.
+    let planner_memory = robot
+        .declare_subscriber("cmar/fetch/memory/reasoning")
+        .wait()
+        .unwrap();
+    assert!(
+        delivered(
+            &laptop,
+            "cmar/fetch/memory/reasoning",
+            &planner_memory,
+            wait
+        )
+        .is_some(),
+        "the laptop could not save its planner's memory"
+    );
+    let perception_memory = robot
+        .declare_subscriber("cmar/fetch/memory/perception")
+        .wait()
+        .unwrap();
+    assert!(
+        delivered(
+            &laptop,
+            "cmar/fetch/memory/perception",
+            &perception_memory,
+            Duration::from_millis(800)
+        )
+        .is_none(),
+        "the router let the laptop overwrite perception's memory"
+    );
     // The gateway, a valid identity, receives nothing of the robot's: only cmar/llm/**.
     let gateway = open(secure::client(&ours, "gateway", &endpoint).expect("gateway config"));
     let spy = gateway
