@@ -30,6 +30,9 @@ use crate::wire::{to_wire, RejectLog};
 /// again from 0 while its peers go on, so no window applies.)
 pub const TICK_WINDOW: u64 = 1 << 20;
 
+/// A wall-clock tick longer than this is logged.
+const SLOW_TICK: Duration = Duration::from_millis(200);
+
 /// Knobs of one node's run.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -492,6 +495,7 @@ impl Shell {
     }
 
     fn run_tick(&mut self) -> Result<()> {
+        let started = std::time::Instant::now();
         let (tick, inputs) = self.scheduler.take(&self.graph);
         let mut port = ZenohPort {
             session: &self.session,
@@ -552,6 +556,18 @@ impl Shell {
             .wait()
             .map_err(|e| anyhow!("node {}: tick marker: {e}", self.name))?;
         self.processed = Some(tick);
+        let took = started.elapsed();
+        if self.options.clock == Clock::WallClock && took > SLOW_TICK {
+            // By the wall clock a tick this long holds back whatever waits on the node's
+            // outputs (the base controller drops a command older than 0.25 s).
+            warn!(
+                node = %self.name,
+                tick,
+                inputs = inputs.len(),
+                "a tick took {:.2} s",
+                took.as_secs_f64()
+            );
+        }
         debug!(node = %self.name, tick, "tick done");
         if stop {
             info!(node = %self.name, tick, "node asked to stop ticking");
