@@ -7,10 +7,10 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Result};
 use cmar_mapping::MapMemory;
-use cmar_msgs::{Keys, Msg, NodeMemory, Schema, Stamped};
+use cmar_msgs::{Keys, NodeMemory};
 use cmar_perception::ObjectMemory;
 use cmar_reasoning::node::PlannerMemory;
-use cmar_runtime::wire::shared_payload;
+use cmar_runtime::memory::node_memory;
 use zenoh::Wait;
 
 use crate::deploy_config::DeployFile;
@@ -106,18 +106,7 @@ fn ask(net: &crate::net::NetArgs, keys: &Keys) -> Result<Vec<NodeMemory>> {
                 String::from_utf8_lossy(&e.payload().to_bytes())
             )
         })?;
-        let bytes = shared_payload(sample.payload());
-        match cmar_msgs::decode_shared(
-            &sample.encoding().to_string(),
-            &bytes,
-            Some(Schema::NodeMemory),
-        )? {
-            Stamped {
-                msg: Msg::NodeMemory(m),
-                ..
-            } => memories.push(m),
-            other => bail!("the memory store answered with {}", other.msg.schema()),
-        }
+        memories.push(node_memory(sample).map_err(|e| anyhow!("the memory store: {e}"))?);
     }
     let _ = session.close().wait();
     if !answered {

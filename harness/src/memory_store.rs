@@ -13,8 +13,9 @@ use std::sync::Arc;
 
 use anyhow::{anyhow, bail, Context, Result};
 use cmar_msgs::codec::{decode_value, encode_value};
-use cmar_msgs::{Keys, Msg, NodeMemory, Schema, Stamped};
-use cmar_runtime::wire::{shared_payload, to_wire};
+use cmar_msgs::{Keys, Msg, NodeMemory, Stamped};
+use cmar_runtime::memory::node_memory;
+use cmar_runtime::wire::to_wire;
 use redb::{Database, DatabaseError, ReadableDatabase, ReadableTable, TableDefinition};
 use tracing::{debug, warn};
 use zenoh::{Session, Wait};
@@ -162,10 +163,53 @@ impl MemoryStore {
     }
 }
 
-/// The store served on `memory/*` of one robot: held for its lifetime.
+/// The store served on `memory/*` of one robot: held for its lifetime. Dropping it
+/// stops serving and waits for the writer to commit what it was given.
 pub struct ServedStore {
     _subscriber: zenoh::pubsub::Subscriber<()>,
     _queryable: zenoh::query::Queryable<()>,
+    to_writer: std::sync::mpsc::Sender<Option<NodeMemory>>,
+    writer: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for ServedStore {
+    fn drop(&mut self) {
+        // After everything received so far: the writer commits it, then ends.
+        let _ = self.to_writer.send(None);
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+/// Commits the memories it receives, the latest of each node first taken from what is
+/// waiting: disk writes (each commit is synced) never run on zenoh's threads, where
+/// they would hold up the router's deliveries to this session and so everyone's.
+fn write_memories(
+    store: Arc<MemoryStore>,
+    received: std::sync::mpsc::Receiver<Option<NodeMemory>>,
+) {
+    let mut open = true;
+    while open {
+        let Ok(first) = received.recv() else {
+            return;
+        };
+        let mut latest = std::collections::BTreeMap::new();
+        for m in std::iter::once(first).chain(received.try_iter()) {
+            match m {
+                Some(m) => {
+                    latest.insert(m.node.clone(), m);
+                }
+                None => open = false,
+            }
+        }
+        for memory in latest.into_values() {
+            match store.put(&memory) {
+                Ok(()) => debug!(node = %memory.node, bytes = memory.bytes.len(), "memory kept"),
+                Err(e) => warn!("{e:#}"),
+            }
+        }
+    }
 }
 
 /// Serves `store` on `session`: every `NodeMemory` put on `memory/<node>` is kept (a
@@ -174,22 +218,19 @@ pub struct ServedStore {
 /// is kept, or with version 0 and no bytes when nothing is.
 pub fn serve(session: &Session, keys: &Keys, store: Arc<MemoryStore>) -> Result<ServedStore> {
     let all = keys.memory_all();
-    let (k1, s1) = (keys.clone(), store.clone());
+    let (to_writer, received) = std::sync::mpsc::channel();
+    let stop_writer = to_writer.clone();
+    let s1 = store.clone();
+    let writer = std::thread::Builder::new()
+        .name("cmar-memory-store".into())
+        .spawn(move || write_memories(s1, received))?;
+    let k1 = keys.clone();
     let subscriber = session
         .declare_subscriber(all.clone())
         .callback(move |sample| {
             let key = sample.key_expr().as_str();
-            let bytes = shared_payload(sample.payload());
-            let decoded = cmar_msgs::decode_shared(
-                &sample.encoding().to_string(),
-                &bytes,
-                Some(Schema::NodeMemory),
-            );
-            let memory = match decoded {
-                Ok(Stamped {
-                    msg: Msg::NodeMemory(m),
-                    ..
-                }) if k1.node_of(key, "memory") == Some(m.node.as_str()) => m,
+            let memory = match node_memory(&sample) {
+                Ok(m) if k1.node_of(key, "memory") == Some(m.node.as_str()) => m,
                 Ok(_) => {
                     warn!(
                         key,
@@ -202,10 +243,7 @@ pub fn serve(session: &Session, keys: &Keys, store: Arc<MemoryStore>) -> Result<
                     return;
                 }
             };
-            match s1.put(&memory) {
-                Ok(()) => debug!(node = %memory.node, bytes = memory.bytes.len(), "memory kept"),
-                Err(e) => warn!("{e:#}"),
-            }
+            let _ = to_writer.send(Some(memory));
         })
         .wait()
         .map_err(|e| anyhow!("memory store: subscribing to {all}: {e}"))?;
@@ -261,6 +299,8 @@ pub fn serve(session: &Session, keys: &Keys, store: Arc<MemoryStore>) -> Result<
     Ok(ServedStore {
         _subscriber: subscriber,
         _queryable: queryable,
+        to_writer: stop_writer,
+        writer: Some(writer),
     })
 }
 

@@ -607,12 +607,9 @@ impl QueryPort for ZenohPort<'_> {
             .recv()
             .map_err(|_| QueryError::Timeout(key.to_string()))?;
         match reply.result() {
-            Ok(sample) => {
-                let bytes = crate::wire::shared_payload(sample.payload());
-                cmar_msgs::decode_shared(&sample.encoding().to_string(), &bytes, None)
-                    .map(|s| s.msg)
-                    .map_err(|e| failed(e.to_string()))
-            }
+            Ok(sample) => crate::wire::decode_sample(sample, None)
+                .map(|s| s.msg)
+                .map_err(|e| failed(e.to_string())),
             Err(e) => Err(failed(
                 String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
             )),

@@ -12,14 +12,14 @@ use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Result};
-use cmar_msgs::{Keys, Msg, NodeMemory, Stamped};
+use cmar_msgs::{Keys, Msg, NodeMemory, Schema, Stamped};
 use cmar_node::Node;
 use tracing::{info, warn};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
-use crate::wire::to_wire;
+use crate::wire::{decode_sample, to_wire};
 
 /// How long a node waits for the store's answer when it starts, and between asks.
 const ASK_TIMEOUT: Duration = Duration::from_secs(3);
@@ -30,6 +30,21 @@ enum Answer {
     /// The store holds nothing for the node (the store replies version 0).
     Nothing,
     Failed(String),
+}
+
+/// The `NodeMemory` a sample carries (a node's put, or the store's reply).
+pub fn node_memory(sample: &zenoh::sample::Sample) -> Result<NodeMemory, String> {
+    match decode_sample(sample, Some(Schema::NodeMemory)) {
+        Ok(Stamped {
+            msg: Msg::NodeMemory(m),
+            ..
+        }) => Ok(m),
+        Ok(other) => Err(format!(
+            "{} where a memory was expected",
+            other.msg.schema()
+        )),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 pub struct MemoryLink {
@@ -101,28 +116,11 @@ impl MemoryLink {
             .timeout(ASK_TIMEOUT)
             .callback(move |reply| {
                 let answer = match reply.result() {
-                    Ok(sample) => {
-                        let bytes = crate::wire::shared_payload(sample.payload());
-                        match cmar_msgs::decode_shared(
-                            &sample.encoding().to_string(),
-                            &bytes,
-                            Some(cmar_msgs::Schema::NodeMemory),
-                        ) {
-                            Ok(Stamped {
-                                msg: Msg::NodeMemory(m),
-                                ..
-                            }) if m.version == 0 => Answer::Nothing,
-                            Ok(Stamped {
-                                msg: Msg::NodeMemory(m),
-                                ..
-                            }) => Answer::Saved(m),
-                            Ok(other) => Answer::Failed(format!(
-                                "the store answered with {}",
-                                other.msg.schema()
-                            )),
-                            Err(e) => Answer::Failed(e.to_string()),
-                        }
-                    }
+                    Ok(sample) => match node_memory(sample) {
+                        Ok(m) if m.version == 0 => Answer::Nothing,
+                        Ok(m) => Answer::Saved(m),
+                        Err(e) => Answer::Failed(e),
+                    },
                     Err(e) => {
                         Answer::Failed(String::from_utf8_lossy(&e.payload().to_bytes()).into())
                     }

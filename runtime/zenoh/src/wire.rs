@@ -24,6 +24,16 @@ pub fn to_wire(s: &Stamped) -> Result<(Encoding, ZBytes), codec::CodecError> {
     Ok((Encoding::from(enc.to_string().as_str()), payload))
 }
 
+/// Decodes a received sample (a put or a reply) by its encoding; `expected` as for
+/// `cmar_msgs::decode_shared`.
+pub fn decode_sample(
+    sample: &zenoh::sample::Sample,
+    expected: Option<cmar_msgs::Schema>,
+) -> Result<Stamped, codec::CodecError> {
+    let bytes = shared_payload(sample.payload());
+    cmar_msgs::decode_shared(&sample.encoding().to_string(), &bytes, expected)
+}
+
 /// The payload's slices as zenoh delivered them, each lent to `Bytes` as it is.
 pub fn shared_payload(payload: &ZBytes) -> Vec<Bytes> {
     (0..payload.slices().count())

@@ -23,30 +23,8 @@ pub const VERSION: u16 = 1;
 /// mistaken by actuation for the same goal again.
 const GOAL_ID_GAP: u64 = 1 << 16;
 
-#[derive(Serialize)]
-struct MemoryOut<'a> {
-    robot: Pose2,
-    objects: &'a BTreeMap<u32, ObservedObject>,
-    topology: Option<&'a MapTopology>,
-    next_goal: u64,
-    task: Option<TaskOut<'a>>,
-}
-
-#[derive(Serialize)]
-struct TaskOut<'a> {
-    request: &'a TaskRequest,
-    step_limit: u32,
-    state: &'a TaskState,
-    started: bool,
-    steps: u32,
-    failures: u32,
-    opened: &'a BTreeSet<u32>,
-    blacklist: &'a Blacklist,
-    history: &'a [StepRecord],
-}
-
-/// What [`MemoryOut`] writes, read back (the same layout, owned).
-#[derive(Deserialize)]
+/// What the planner node saves.
+#[derive(Serialize, Deserialize)]
 pub struct PlannerMemory {
     pub robot: Pose2,
     pub objects: BTreeMap<u32, ObservedObject>,
@@ -55,7 +33,7 @@ pub struct PlannerMemory {
     pub task: Option<TaskMemory>,
 }
 
-#[derive(Deserialize)]
+#[derive(Serialize, Deserialize)]
 pub struct TaskMemory {
     pub request: TaskRequest,
     pub step_limit: u32,
@@ -118,21 +96,21 @@ impl PlannerMemory {
 
 impl PlannerNode {
     pub(super) fn save_memory(&self) -> Result<Vec<u8>, String> {
-        let task = self.task.as_ref().map(|t| TaskOut {
-            request: &t.request,
+        let task = self.task.as_ref().map(|t| TaskMemory {
+            request: t.request.clone(),
             step_limit: t.step_limit,
-            state: &t.state,
+            state: t.state.clone(),
             started: !matches!(t.phase, Phase::Start),
             steps: t.steps,
             failures: t.failures,
-            opened: &t.opened,
-            blacklist: &t.blacklist,
-            history: &t.history,
+            opened: t.opened.clone(),
+            blacklist: t.blacklist.clone(),
+            history: t.history.clone(),
         });
-        encode_value(&MemoryOut {
+        encode_value(&PlannerMemory {
             robot: self.robot,
-            objects: &self.objects,
-            topology: self.topology.as_deref(),
+            objects: self.objects.clone(),
+            topology: self.topology.as_deref().cloned(),
             next_goal: self.next_goal,
             task,
         })
