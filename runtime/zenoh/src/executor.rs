@@ -443,7 +443,17 @@ impl Shell {
                 match cmar_msgs::decode_shared(&encoding.to_string(), &bytes, None) {
                     Ok(s) => {
                         // Only graph members are held to a tick; others get the latest state.
-                        let required = self.graph.index_of(&s.source).map(|_| s.tick);
+                        // By the wall clock every node counts its own ticks, so a client's
+                        // tick says nothing about this node's: waiting for it held
+                        // actuation's path queries until mapping had run as many ticks
+                        // as actuation had, a gap that grew over a search to seconds and
+                        // then to timeouts. There the latest state is the answer.
+                        let simulated = self.options.clock == Clock::Simulated;
+                        let required = self
+                            .graph
+                            .index_of(&s.source)
+                            .filter(|_| simulated)
+                            .map(|_| s.tick);
                         (Some(s.msg), required)
                     }
                     Err(e) => {
