@@ -18,95 +18,13 @@ mod common;
 
 use std::fs::File;
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
-use cmar_fetch_ros1::rosmaster::{interrupt, RosCore};
-
-fn cmar() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_cmar"));
-    c.current_dir(common::repo()).stdin(Stdio::null());
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    cmar().args(args).output().expect("cmar runs")
-}
-
-/// A long-running process whose stderr goes to `dir/<name>.log`; SIGINT on drop.
-struct Proc {
-    child: Option<Child>,
-}
-
-impl Proc {
-    fn spawn(mut command: Command, name: &'static str, dir: &Path) -> Self {
-        let log = File::create(dir.join(format!("{name}.log"))).expect("a log file");
-        let child = command
-            .stdout(Stdio::null())
-            .stderr(log)
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        Self { child: Some(child) }
-    }
-
-    /// SIGKILL, as a crash: nothing is saved or closed.
-    fn kill(&mut self) {
-        let mut child = self.child.take().expect("running");
-        let _ = child.kill();
-        let _ = child.wait();
-    }
-
-    /// Waits up to `limit` for the process to end by itself; its exit status.
-    fn wait_for(&mut self, limit: Duration) -> Option<bool> {
-        let child = self.child.as_mut().expect("running");
-        let started = std::time::Instant::now();
-        while started.elapsed() < limit {
-            if let Ok(Some(status)) = child.try_wait() {
-                self.child = None;
-                return Some(status.success());
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        None
-    }
-
-    /// SIGINT, then its exit status (killed after 15 s).
-    fn interrupt(&mut self) -> bool {
-        let mut child = self.child.take().expect("running");
-        interrupt(&mut child, Duration::from_secs(15));
-        child.wait().is_ok_and(|s| s.success())
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            interrupt(&mut c, Duration::from_secs(5));
-        }
-    }
-}
-
-fn logs(dir: &Path, procs: &[&str]) -> String {
-    procs
-        .iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(dir.join(format!("{p}.log"))).unwrap_or_default();
-            let tail: Vec<_> = text.lines().rev().take(30).collect();
-            let tail: Vec<_> = tail.into_iter().rev().collect();
-            format!("--- {p} ---\n{}", tail.join("\n"))
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "status {}\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use cmar_fetch_ros1::rosmaster::RosCore;
+use common::{
+    cmar_cmd as cmar, cmar_output as run, log_tails as logs, output_text as text,
+    Background as Proc,
+};
 
 #[test]
 fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
@@ -131,16 +49,8 @@ fn deployment(crash: bool) {
     let dir = std::env::temp_dir().join(format!("cmar-deploy-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let certs = dir.join("certs");
+    let certs = common::issue_certs(&dir, None);
     let certs_s = certs.display().to_string();
-    for args in [
-        vec!["certs", "init", "--dir", &certs_s],
-        vec!["certs", "issue", "robot", "--dir", &certs_s],
-        vec!["certs", "issue", "laptop", "--dir", &certs_s],
-    ] {
-        let o = run(&args);
-        assert!(o.status.success(), "{}", text(&o));
-    }
     let core = RosCore::start().expect("roscore");
     let endpoint = format!("tls/localhost:{}", common::free_port());
     let file = dir.join("deploy.toml");
@@ -181,43 +91,7 @@ fn deployment(crash: bool) {
         "robot",
         &dir,
     );
-    let _emulator = Proc::spawn(
-        {
-            let mut c = cmar();
-            c.args([
-                "sim-ros",
-                "--ros-master",
-                core.uri(),
-                "--endpoint",
-                &endpoint,
-            ])
-            .args(["--certs", &certs_s, "--identity", "robot"])
-            .args(["--target", "remote", "--seed", "2"]);
-            c
-        },
-        "sim-ros",
-        &dir,
-    );
-    let _detector = Proc::spawn(
-        {
-            let mut c = Command::new(&python);
-            c.current_dir(common::repo())
-                .stdin(Stdio::null())
-                .args(["examples/detector/detector.py", "--robot", "fetch"])
-                .args([
-                    "--connect",
-                    &endpoint,
-                    "--certs",
-                    &certs_s,
-                    "--identity",
-                    "robot",
-                ])
-                .args(["--log", "warning"]);
-            c
-        },
-        "detector",
-        &dir,
-    );
+    let _helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
     let mut laptop = Proc::spawn(
         {
             let mut c = cmar();
@@ -236,9 +110,7 @@ fn deployment(crash: bool) {
             .args(["--timeout", "300"])
             .stdout(File::create(dir.join("task.out")).unwrap());
         let log = File::create(dir.join("task.log")).unwrap();
-        Proc {
-            child: Some(c.stderr(log).spawn().expect("cmar task runs")),
-        }
+        Proc::adopt(c.stderr(log).spawn().expect("cmar task runs"))
     };
     // Mid-search, once the first decision after the look-around is out (and saved): the
     // operator's status, then (with `crash`) the laptop's crash.
@@ -343,12 +215,7 @@ fn crash_and_restart(mut laptop: Proc, task: &mut Proc, file_s: &str, dir: &Path
     );
     let killed = std::time::Instant::now();
     let mut heard = None;
-    while heard.is_none()
-        && task
-            .child
-            .as_mut()
-            .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
-    {
+    while heard.is_none() && task.is_running() {
         let o = run(&["status", "--config", file_s, "--wait", "1"]);
         if String::from_utf8_lossy(&o.stdout).contains("task: running") {
             heard = Some(killed.elapsed());

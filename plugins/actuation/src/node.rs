@@ -3,6 +3,11 @@
 //! every goal state change and publishes a velocity every tick; it never decides what to
 //! do next. With `[inspection] look_up_deg` set, a goal that leaves the robot at a place
 //! ends with a look up and back (the same for every method), timed by the joint states.
+//!
+//! The planner's task status arrives every tick while it runs. Once heard, its silence
+//! for `Tuning::planner_silence` (a cut link to the laptop, a dead planner) holds the
+//! base: it brakes within its limits and the goal waits, its timers stopped, until the
+//! planner is heard again. A goal given without a planner is never held.
 
 use std::collections::BTreeMap;
 
@@ -11,8 +16,10 @@ use cmar_msgs::{
     GoalState, HeadCommand, JointState, Keys, Msg, ObjectObservations, PathGoal, PathRequest,
     Pose2,
 };
+#[cfg(test)]
+use cmar_msgs::{TaskState, TaskStatus};
 use cmar_node::{Ctx, Input, Node, NodeError, NodeSpec, Params, Role};
-use tracing::{debug, warn};
+use tracing::{debug, info, warn};
 
 use crate::controller::{control, limit, ControlState, Gains, Limits, Mode};
 
@@ -46,6 +53,11 @@ pub struct Tuning {
     pub angle_tolerance: f64,
     /// How long an Open waits for the object to be observed open (seconds).
     pub open_timeout: f64,
+    /// Hold the base after the planner, once heard, has been silent this long (seconds).
+    /// Silence is seen on the next odometry tick (10 Hz on the emulator), so braking
+    /// begins up to a tick later: 0.5 s put it at 0.50-0.59 s after a cut link, past the
+    /// deployment's goal of a stop within 0.5 s.
+    pub planner_silence: f64,
 }
 
 impl Default for Tuning {
@@ -64,6 +76,7 @@ impl Default for Tuning {
             reach_margin: 0.2,
             angle_tolerance: 0.05,
             open_timeout: 3.0,
+            planner_silence: 0.3,
         }
     }
 }
@@ -135,6 +148,9 @@ pub struct ActuationNode {
     odometer: f64,
     objects: BTreeMap<u32, Known>,
     incoming: Option<ActuationGoal>,
+    /// The last goal that ended, with its final status: the planner re-sends a goal
+    /// whose end it has not heard (lost on the link), and is told again.
+    ended: Option<(u64, Msg)>,
     active: Option<Active>,
     /// The head at rest, and where it looks up to; `None`: no look.
     rest: HeadCommand,
@@ -143,6 +159,14 @@ pub struct ActuationNode {
     /// The last head target sent, and the joints as last measured.
     head_target: HeadCommand,
     joints: Option<JointState>,
+    /// The odometry stamp when the planner's task status last arrived (None: never: no
+    /// planner). Odometry's stamps are the robot's time under either clock.
+    planner_heard: Option<f64>,
+    /// Ticks spent holding the base: the goals' own clock stands still meanwhile.
+    held_ticks: u64,
+    holding: bool,
+    /// The latest odometry stamp (seconds).
+    stamp: Option<f64>,
 }
 
 /// Distance in the floor plane from `p` to the footprint of `b`.
@@ -179,6 +203,7 @@ impl ActuationNode {
             odometer: 0.0,
             objects: BTreeMap::new(),
             incoming: None,
+            ended: None,
             active: None,
             rest: params.camera.rest_head(),
             look_up: (params.inspection.look_up_deg > 0.0).then(|| {
@@ -191,7 +216,32 @@ impl ActuationNode {
             look_timeout: params.inspection.look_timeout_s,
             head_target: params.camera.rest_head(),
             joints: None,
+            planner_heard: None,
+            held_ticks: 0,
+            holding: false,
+            stamp: None,
         }
+    }
+
+    /// The planner, once heard, has been silent past `planner_silence` by the robot's
+    /// latest odometry stamp.
+    fn planner_silent(&self) -> bool {
+        match (self.planner_heard, self.stamp) {
+            (Some(heard), Some(now)) => now - heard > self.tuning.planner_silence + 1e-9,
+            _ => false,
+        }
+    }
+
+    /// Slows to a standstill within the limits.
+    fn brake(&mut self) -> CmdVel {
+        let cmd = limit(
+            CmdVel::default(),
+            self.control.last,
+            &self.control.limits,
+            self.dt,
+        );
+        self.control.last = cmd;
+        cmd
     }
 
     fn point_head(&mut self, target: HeadCommand, ctx: &mut Ctx<'_>) {
@@ -471,7 +521,8 @@ impl ActuationNode {
             debug!(goal = active.id, ?state, "goal ended");
             self.control.set_mode(Mode::Idle);
             let msg = self.status(active.id, active.start_odometer, state);
-            ctx.publish(self.keys.actuation_status(), msg);
+            ctx.publish(self.keys.actuation_status(), msg.clone());
+            self.ended = Some((active.id, msg));
         }
     }
 
@@ -553,6 +604,8 @@ impl Node for ActuationNode {
             .subscribe(self.keys.odom())
             .subscribe(self.keys.objects())
             .subscribe(self.keys.joints())
+            // A heartbeat only: under the wall clock it must not start ticks.
+            .subscribe_passive(self.keys.task_status())
             .publish(self.keys.cmd_vel())
             .publish(self.keys.articulate())
             .publish(self.keys.head())
@@ -562,6 +615,9 @@ impl Node for ActuationNode {
 
     fn on_input(&mut self, input: &Input, _ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
         match input.msg() {
+            Msg::TaskStatus(_) if input.key == self.keys.task_status() => {
+                self.planner_heard = Some(self.stamp.unwrap_or(0.0));
+            }
             Msg::ActuationGoal(goal) if input.key == self.keys.goal() => {
                 // The latest goal of a tick wins; earlier ones were superseded unseen.
                 self.incoming = Some(goal.clone());
@@ -571,6 +627,7 @@ impl Node for ActuationNode {
                     self.odometer += prev.distance_to(odom.pose.xy());
                 }
                 self.pose = Some(odom.pose);
+                self.stamp = Some(odom.stamp);
             }
             Msg::ObjectObservations(obs) if input.key == self.keys.objects() => self.observe(obs),
             Msg::JointState(j) if input.key == self.keys.joints() => self.joints = Some(*j),
@@ -580,10 +637,27 @@ impl Node for ActuationNode {
     }
 
     fn on_tick(&mut self, ctx: &mut Ctx<'_>) -> Result<(), NodeError> {
-        let tick = ctx.tick();
+        if self.active.is_some() && self.planner_silent() {
+            if !self.holding {
+                warn!("the planner is silent: holding the base until it is heard again");
+                self.holding = true;
+            }
+            self.held_ticks += 1;
+            let cmd = self.brake();
+            ctx.publish(self.keys.cmd_vel(), Msg::CmdVel(cmd));
+            return Ok(());
+        }
+        if std::mem::take(&mut self.holding) {
+            info!("the planner is heard again: the goal goes on");
+        }
+        // The goals' clock: it stood still while the base was held.
+        let tick = ctx.tick() - self.held_ticks;
         if let Some(goal) = self.incoming.take() {
             if self.active.as_ref().is_some_and(|a| a.id == goal.id) {
                 // A repeated goal is the same goal: keep executing it.
+            } else if let Some((_, end)) = self.ended.as_ref().filter(|(id, _)| *id == goal.id) {
+                // A finished goal again: its end did not reach the planner.
+                ctx.publish(self.keys.actuation_status(), end.clone());
             } else {
                 if let Some(old) = self.active.take() {
                     let msg = self.status(
@@ -611,17 +685,8 @@ impl Node for ActuationNode {
         }
         let cmd = match self.pose {
             Some(pose) => control(&mut self.control, pose, self.dt),
-            None => {
-                // Without odometry the only safe command is braking.
-                let cmd = limit(
-                    CmdVel::default(),
-                    self.control.last,
-                    &self.control.limits,
-                    self.dt,
-                );
-                self.control.last = cmd;
-                cmd
-            }
+            // Without odometry the only safe command is braking.
+            None => self.brake(),
         };
         ctx.publish(self.keys.cmd_vel(), Msg::CmdVel(cmd));
         self.supervise(tick, ctx);

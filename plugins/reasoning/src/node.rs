@@ -22,6 +22,9 @@ use crate::planner::{Action, Belief, Blacklist, Outcome, Planner, StepRecord};
 use crate::random::RandomPlanner;
 use crate::target::first_seen_target;
 
+/// How often an awaited goal goes out again (seconds of robot time).
+pub const GOAL_RESEND_S: f64 = 1.0;
+
 /// Where the task is.
 #[derive(Debug)]
 enum Phase {
@@ -67,6 +70,13 @@ pub struct PlannerNode {
     statuses: Vec<ActuationStatus>,
     task: Option<Task>,
     next_goal: u64,
+    /// The goal last sent and when (robot time): re-sent every `GOAL_RESEND_S` while the
+    /// task waits for it, since a goal or its end can be lost on a link that drops
+    /// messages (zenoh drops rather than blocks on a congested link), and a lost one
+    /// would leave the search waiting for ever.
+    outgoing: Option<(ActuationGoal, f64)>,
+    /// The latest odometry stamp (seconds): the robot's time under either clock.
+    now: f64,
     /// Grounds instruction targets; without one, an instruction task fails at once.
     grounding: Option<Grounding>,
 }
@@ -87,6 +97,8 @@ impl PlannerNode {
             statuses: Vec::new(),
             task: None,
             next_goal: 1,
+            outgoing: None,
+            now: 0.0,
             grounding: None,
         }
     }
@@ -157,11 +169,27 @@ impl PlannerNode {
     fn send_goal(&mut self, kind: GoalKind, ctx: &mut Ctx<'_>) -> u64 {
         let id = self.next_goal;
         self.next_goal += 1;
-        ctx.publish(
-            self.keys.goal(),
-            Msg::ActuationGoal(ActuationGoal { id, kind }),
-        );
+        let goal = ActuationGoal { id, kind };
+        ctx.publish(self.keys.goal(), Msg::ActuationGoal(goal.clone()));
+        self.outgoing = Some((goal, self.now));
         id
+    }
+
+    /// Sends the awaited goal again once `GOAL_RESEND_S` has passed since it last went
+    /// out. Actuation keeps executing a goal it already has and repeats the end of one it
+    /// finished, so a repeat changes nothing but the messages on the link.
+    fn resend_goal(&mut self, ctx: &mut Ctx<'_>) {
+        let awaited = match self.task.as_ref().map(|t| &t.phase) {
+            Some(Phase::LookAround { goal }) => *goal,
+            Some(Phase::Executing { current, .. }) => *current,
+            _ => return,
+        };
+        if let Some((goal, sent)) = self.outgoing.as_mut() {
+            if goal.id == awaited && self.now - *sent >= GOAL_RESEND_S {
+                ctx.publish(self.keys.goal(), Msg::ActuationGoal(goal.clone()));
+                *sent = self.now;
+            }
+        }
     }
 
     fn finish(&mut self, state: TaskState, ctx: &mut Ctx<'_>) {
@@ -208,10 +236,9 @@ impl PlannerNode {
                             let id = self.next_goal;
                             self.next_goal += 1;
                             *current = id;
-                            ctx.publish(
-                                self.keys.goal(),
-                                Msg::ActuationGoal(ActuationGoal { id, kind }),
-                            );
+                            let goal = ActuationGoal { id, kind };
+                            ctx.publish(self.keys.goal(), Msg::ActuationGoal(goal.clone()));
+                            self.outgoing = Some((goal, self.now));
                             continue;
                         }
                     }
@@ -423,7 +450,10 @@ impl Node for PlannerNode {
             Msg::ActuationStatus(s) if input.key == self.keys.actuation_status() => {
                 self.statuses.push(s.clone());
             }
-            Msg::Odometry(odom) if input.key == self.keys.odom() => self.robot = odom.pose,
+            Msg::Odometry(odom) if input.key == self.keys.odom() => {
+                self.robot = odom.pose;
+                self.now = odom.stamp;
+            }
             other => return Err(NodeError::unexpected(&input.key, other)),
         }
         Ok(())
@@ -464,6 +494,7 @@ impl Node for PlannerNode {
             Some(Phase::Ready) => self.decide(ctx),
             _ => {}
         }
+        self.resend_goal(ctx);
         if let Some(task) = &self.task {
             let usage = self.planner.usage();
             ctx.publish(

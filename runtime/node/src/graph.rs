@@ -165,6 +165,11 @@ impl Graph {
             .any(|s| intersects(s, key))
     }
 
+    /// Whether `key` is one of `node`'s passive subscriptions.
+    pub fn is_passive(&self, node: usize, key: &str) -> bool {
+        self.specs[node].passive.iter().any(|s| intersects(s, key))
+    }
+
     /// The tick a query from `client` at `tick` may require of the server of `key`.
     pub fn required_tick(&self, client: usize, key: &str, tick: u64) -> u64 {
         match self.server_of(key) {

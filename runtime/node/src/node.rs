@@ -25,6 +25,10 @@ pub struct NodeSpec {
     pub queryables: Vec<String>,
     /// Keys this node sends queries to.
     pub queries: Vec<String>,
+    /// Of `subscribes`, the keys that never start a tick by the wall clock: their
+    /// messages wait for the next tick another input starts (a heartbeat that must not
+    /// speed up the node's ticks). Under the simulated clock they are edges like any.
+    pub passive: Vec<String>,
 }
 
 impl NodeSpec {
@@ -36,10 +40,18 @@ impl NodeSpec {
             publishes: Vec::new(),
             queryables: Vec::new(),
             queries: Vec::new(),
+            passive: Vec::new(),
         }
     }
     pub fn subscribe(mut self, key: impl Into<String>) -> Self {
         self.subscribes.push(key.into());
+        self
+    }
+    /// Subscribes to `key` without letting its messages start a wall-clock tick.
+    pub fn subscribe_passive(mut self, key: impl Into<String>) -> Self {
+        let key = key.into();
+        self.subscribes.push(key.clone());
+        self.passive.push(key);
         self
     }
     pub fn publish(mut self, key: impl Into<String>) -> Self {

@@ -242,11 +242,21 @@ impl Shell {
                 .map_err(|e| z("serving", key, e))?;
             queryables.push(q);
         }
+        // Under the simulated clock nothing may be lost: every message is counted by a tick
+        // marker and waited for. By the wall clock a put to a congested link (a laptop
+        // whose Wi-Fi dropped) is dropped instead: blocking would hold up the router's
+        // deliveries from this node to every other subscriber too, which stopped the
+        // robot's own commands reaching its bridge during a cut link. What must arrive
+        // is sent again (goals, statuses every tick, memories when they change).
+        let congestion = match options.clock {
+            Clock::Simulated => CongestionControl::Block,
+            Clock::WallClock => CongestionControl::Drop,
+        };
         let mut publishers = BTreeMap::new();
         for key in &spec.publishes {
             let p = session
                 .declare_publisher(key.clone())
-                .congestion_control(CongestionControl::Block)
+                .congestion_control(congestion)
                 .wait()
                 .map_err(|e| z("publishing on", key, e))?;
             publishers.insert(key.clone(), p);
@@ -254,7 +264,7 @@ impl Shell {
         let tick_key = keys.tick(&name)?;
         let tick_publisher = session
             .declare_publisher(tick_key.clone())
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(congestion)
             .wait()
             .map_err(|e| z("publishing on", &tick_key, e))?;
         let ltx = tx.clone();

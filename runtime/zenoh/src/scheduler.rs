@@ -91,7 +91,11 @@ impl TickScheduler {
             return false;
         }
         if self.clock == Clock::WallClock {
-            return graph.is_source(self.me) || !self.pending.is_empty();
+            return graph.is_source(self.me)
+                || self
+                    .pending
+                    .iter()
+                    .any(|(_, i)| !graph.is_passive(self.me, &i.key));
         }
         graph.upstreams(self.me).iter().all(|u| {
             let Some(t) = self.required(u.delayed) else {

@@ -423,3 +423,104 @@ fn unexpected_messages_are_reported() {
         Err(NodeError::Unexpected { .. })
     ));
 }
+
+#[test]
+fn a_silent_planner_holds_the_base_and_the_goal_goes_on_when_it_is_heard_again() {
+    let mut h = Harness::new(straight([0.0, 0.0]));
+    let heard = |h: &Harness| {
+        (
+            h.keys.task_status(),
+            Msg::TaskStatus(TaskStatus {
+                state: TaskState::Running,
+                steps: 1,
+                reasoner_calls: 0,
+                tokens: 0,
+            }),
+        )
+    };
+    let goal = h.goal(
+        1,
+        GoalKind::Navigate {
+            target: [8.0, 0.0],
+            tolerance: 0.2,
+        },
+    );
+    let status = heard(&h);
+    h.step(vec![goal, status]);
+    for _ in 0..30 {
+        let status = heard(&h);
+        h.step(vec![status]);
+    }
+    assert!(h.applied.linear > 0.2, "driving: {:?}", h.applied);
+    // Silent: after `planner_silence` the base brakes within its limits to a standstill.
+    let dt = h.params.sim.dt;
+    let silence = (Tuning::default().planner_silence / dt).round() as u64;
+    let f = &h.params.fetch;
+    let braking = (h.applied.linear.abs() / (f.accel_linear * dt))
+        .max(h.applied.angular.abs() / (f.accel_angular * dt))
+        .ceil() as u64;
+    for _ in 0..silence + braking + 2 {
+        h.step(vec![]);
+    }
+    assert_eq!(h.applied, CmdVel::default());
+    // It stays held far past the stall limit, and the goal neither ends nor fails.
+    let held_at = h.pose;
+    let long = (2.0 * Tuning::default().stall_fail / dt) as u64;
+    for _ in 0..long {
+        h.step(vec![]);
+    }
+    assert_eq!(h.pose, held_at);
+    assert_eq!(h.end_of(1), None, "{:?}", h.statuses);
+    // Heard again: the same goal goes on to its end.
+    let mut end = None;
+    for _ in 0..400 {
+        let status = heard(&h);
+        h.step(vec![status]);
+        end = h.end_of(1);
+        if end.is_some() {
+            break;
+        }
+    }
+    assert_eq!(end, Some(GoalState::Succeeded));
+    assert!(h.pose.distance_to([8.0, 0.0]) <= 0.2, "{:?}", h.pose);
+    h.assert_within_limits();
+}
+
+#[test]
+fn a_goal_sent_again_is_not_done_again_and_a_finished_one_is_told_again() {
+    let mut h = Harness::new(straight([0.0, 0.0]));
+    let goal = h.goal(
+        1,
+        GoalKind::Navigate {
+            target: [1.0, 0.0],
+            tolerance: 0.1,
+        },
+    );
+    h.step(vec![goal.clone()]);
+    // Sent again while running: still the one goal, one Active.
+    for _ in 0..5 {
+        h.step(vec![goal.clone()]);
+    }
+    assert_eq!(h.states_of(1), vec![GoalState::Active]);
+    assert_eq!(h.run_until_end(1, 400), GoalState::Succeeded);
+    let queries = h.port.queries;
+    let at = h.pose;
+    // Sent again after it ended (its end lost on the way): the same end again, no new
+    // path, no motion.
+    h.step(vec![goal]);
+    h.step(vec![]);
+    assert_eq!(
+        h.states_of(1),
+        vec![
+            GoalState::Active,
+            GoalState::Succeeded,
+            GoalState::Succeeded
+        ]
+    );
+    assert_eq!(h.port.queries, queries);
+    assert!(at
+        .xy()
+        .iter()
+        .zip(h.pose.xy())
+        .all(|(a, b)| (a - b).abs() < 0.05));
+}

@@ -474,14 +474,29 @@ fn goals_of(outputs: &[(String, Msg)]) -> Vec<cmar_msgs::ActuationGoal> {
         .collect()
 }
 
+fn wandering(k: &Keys) -> PlannerNode {
+    let wanderer = Box::new(Wanderer { calls: 0 });
+    PlannerNode::new(k.clone(), &Params::default(), wanderer)
+}
+
+/// A search for an apple within 5 steps, with an empty map.
+fn apple_request(k: &Keys) -> Vec<Input> {
+    let req = Msg::TaskRequest(TaskRequest {
+        task: TaskKind::Ios,
+        target: TargetSpec::Category("apple".into()),
+        step_limit: 5,
+    });
+    let topo = Msg::MapTopology(Arc::new(MapTopology::default()));
+    vec![
+        input(k.task_request(), 0, req),
+        input(k.topology(), 0, topo),
+    ]
+}
+
 #[test]
 fn statuses_of_old_goals_are_ignored() {
     let k = keys();
-    let mut node = PlannerNode::new(
-        k.clone(),
-        &Params::default(),
-        Box::new(Wanderer { calls: 0 }),
-    );
+    let mut node = wandering(&k);
     let mut port = NoPort;
     let mut tick = |node: &mut PlannerNode, t: u64, inputs: Vec<Input>| {
         let mut ctx = Ctx::new(t, &mut port);
@@ -491,20 +506,7 @@ fn statuses_of_old_goals_are_ignored() {
         node.on_tick(&mut ctx).unwrap();
         ctx.take_outputs()
     };
-    let req = Msg::TaskRequest(TaskRequest {
-        task: TaskKind::Ios,
-        target: TargetSpec::Category("apple".into()),
-        step_limit: 5,
-    });
-    let topo = Msg::MapTopology(Arc::new(MapTopology::default()));
-    let out = tick(
-        &mut node,
-        0,
-        vec![
-            input(k.task_request(), 0, req),
-            input(k.topology(), 0, topo),
-        ],
-    );
+    let out = tick(&mut node, 0, apple_request(&k));
     let turn = goals_of(&out);
     assert_eq!(turn.len(), 1);
     // A status for an unknown goal changes nothing: no decision, no new goal.
@@ -527,6 +529,52 @@ fn statuses_of_old_goals_are_ignored() {
     assert!(next[0].id > turn[0].id);
     assert!(matches!(next[0].kind, GoalKind::Navigate { .. }));
     assert_eq!(node.task_state(), Some(&TaskState::Running));
+}
+
+#[test]
+fn an_awaited_goal_goes_out_again_every_second_until_its_end_is_heard() {
+    let k = keys();
+    let mut node = wandering(&k);
+    let mut port = NoPort;
+    let mut tick = |node: &mut PlannerNode, t: u64, mut inputs: Vec<Input>| {
+        let odom = Msg::Odometry(Odometry {
+            stamp: t as f64 * 0.1,
+            ..Default::default()
+        });
+        inputs.push(input(k.odom(), t, odom));
+        let mut ctx = Ctx::new(t, &mut port);
+        for i in &inputs {
+            node.on_input(i, &mut ctx).unwrap();
+        }
+        node.on_tick(&mut ctx).unwrap();
+        goals_of(&ctx.take_outputs())
+    };
+    let turn = tick(&mut node, 0, apple_request(&k));
+    assert_eq!(turn.len(), 1);
+    // Nothing heard of the turn (the goal or its end lost): the same goal again at 1 s,
+    // 2 s, ..., and not in between.
+    let mut again = Vec::new();
+    for t in 1..=25 {
+        for g in tick(&mut node, t, vec![]) {
+            assert_eq!(g, turn[0]);
+            again.push(t);
+        }
+    }
+    assert_eq!(again, vec![10, 20]);
+    // Its end heard: the next goal, and the turn is not sent again.
+    let done = Msg::ActuationStatus(ActuationStatus {
+        goal_id: turn[0].id,
+        state: GoalState::Succeeded,
+        driven: 0.0,
+    });
+    let next = tick(&mut node, 26, vec![input(k.actuation_status(), 26, done)]);
+    assert_eq!(next.len(), 1);
+    assert_ne!(next[0].id, turn[0].id);
+    for t in 27..=40 {
+        assert!(tick(&mut node, t, vec![])
+            .iter()
+            .all(|g| g.id == next[0].id));
+    }
 }
 
 #[test]

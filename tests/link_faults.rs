@@ -1,0 +1,276 @@
+//! Faults across a real link between the robot and a laptop (issue faults a and b). Each
+//! test makes a network namespace for the laptop: the robot's side (`cmar deploy robot`,
+//! the ROS emulator on a real roscore, the example detector) runs here, its router on the
+//! link's address; `cmar deploy laptop` runs inside the namespace, so its only way to the
+//! robot is that link.
+//!
+//! - A cut: a veth pair whose laptop end goes down for 2 s while the base moves, several
+//!   times in one search (`CMAR_LINK_CUTS`, default 3). The robot must brake by itself
+//!   each time (the planner's status goes silent; actuation brakes and holds), stay
+//!   still while the link is down, and the same search must end found once it is back.
+//!   Each cut prints when the braking ramp began and when the base stood still.
+//! - Latency and loss: two TUN devices joined by the test's own forwarder, 100 ms each
+//!   way and 2 % of the packets dropped each way; the search must end found.
+//!
+//! Needs root (ip netns, /dev/net/tun), roscore and the venv; without them it prints why
+//! and passes, except under `CI=true`, where all must be there.
+
+mod common;
+mod netns;
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use cmar_fetch_ros1::rosmaster::RosCore;
+use cmar_msgs::{Keys, Msg};
+use cmar_runtime::Observer;
+use common::{cmar_cmd, log_tails, Background};
+
+const NAMES: [&str; 5] = ["robot", "sim-ros", "detector", "laptop", "task"];
+
+/// A running deployment across a link: the robot here, the laptop in `ns`, a search for
+/// the remote asked from the robot's side (so a cut does not cut the operator off).
+struct Deployment {
+    dir: PathBuf,
+    robot: Background,
+    _helpers: (Background, Background),
+    laptop: Background,
+    task: Background,
+    _core: RosCore,
+    certs: PathBuf,
+    endpoint: String,
+}
+
+impl Deployment {
+    fn start(ns: &str, robot_ip: &str, name: &str) -> Self {
+        let python = common::ros_and_venv_python().expect("checked by the caller");
+        let dir = std::env::temp_dir().join(format!("cmar-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let certs = common::issue_certs(&dir, Some(robot_ip));
+        let certs_s = certs.display().to_string();
+        let core = RosCore::start().expect("roscore");
+        let endpoint = format!("tls/{robot_ip}:{}", common::free_port());
+        let file = dir.join("deploy.toml");
+        std::fs::write(
+            &file,
+            format!(
+                "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
+                 ros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
+                core.uri(),
+                dir.join("memory.redb").display()
+            ),
+        )
+        .unwrap();
+        let file_s = file.display().to_string();
+        let mut c = cmar_cmd();
+        c.args(["deploy", "robot", "--config", &file_s]);
+        let robot = Background::spawn(c, "robot", &dir);
+        let router = endpoint.trim_start_matches("tls/").to_string();
+        assert!(
+            common::eventually(Duration::from_secs(30), || {
+                std::net::TcpStream::connect(&router).is_ok()
+            }),
+            "the robot's router did not come up\n{}",
+            log_tails(&dir, &NAMES)
+        );
+        let helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
+        let mut c = Command::new("ip");
+        c.current_dir(common::repo())
+            .stdin(Stdio::null())
+            .args(["netns", "exec", ns, env!("CARGO_BIN_EXE_cmar")])
+            .args(["deploy", "laptop", "--config", &file_s]);
+        let laptop = Background::spawn(c, "laptop", &dir);
+        let mut c = cmar_cmd();
+        c.args(["task", "remote", "--config", &file_s]).args([
+            "--endpoint",
+            &endpoint,
+            "--timeout",
+            "300",
+        ]);
+        c.stdout(std::fs::File::create(dir.join("task.out")).unwrap());
+        let log = std::fs::File::create(dir.join("task.log")).unwrap();
+        let task = Background::adopt(c.stdin(Stdio::null()).stderr(log).spawn().unwrap());
+        Self {
+            dir,
+            robot,
+            _helpers: helpers,
+            laptop,
+            task,
+            _core: core,
+            certs,
+            endpoint,
+        }
+    }
+
+    fn logs(&self) -> String {
+        log_tails(&self.dir, &NAMES)
+    }
+
+    /// Waits for the search to end; panics unless it ended found. Then stops both roles.
+    fn ends_found(mut self, limit: Duration) -> String {
+        let status = self.task.wait_for(limit);
+        assert!(
+            status == Some(true),
+            "the search did not end found ({status:?})\n{}",
+            self.logs()
+        );
+        let out = std::fs::read_to_string(self.dir.join("task.log")).unwrap_or_default();
+        assert!(out.contains("cmar: find `remote`"), "{out}");
+        let robot_log = std::fs::read_to_string(self.dir.join("robot.log")).unwrap_or_default();
+        assert!(self.laptop.interrupt(), "{}", self.logs());
+        assert!(self.robot.interrupt(), "{}", self.logs());
+        let end = std::fs::read_to_string(self.dir.join("task.out")).unwrap_or_default();
+        eprintln!("{}", end.trim());
+        let _ = std::fs::remove_dir_all(&self.dir);
+        robot_log
+    }
+}
+
+/// roscore and the venv; false (printing why) when they are missing outside CI.
+fn can_run() -> bool {
+    common::ros_and_venv_python().is_some()
+}
+
+fn skip_without_namespace() {
+    let ci = std::env::var("CI").as_deref() == Ok("true");
+    assert!(
+        !ci,
+        "CI=true but no network namespace could be made (run as root)"
+    );
+    eprintln!("SKIPPED: cannot make a network namespace (needs root, iproute2, /dev/net/tun)");
+}
+
+/// How hard the base is commanded: linear plus angular magnitude.
+fn effort(m: &Msg) -> f64 {
+    match m {
+        Msg::CmdVel(c) => c.linear.abs() + c.angular.abs(),
+        _ => 0.0,
+    }
+}
+
+/// Of commands `(since the cut, effort)` while the link was down: when the final braking
+/// ramp began (the first of the strictly falling run that ends at a standstill) and when
+/// the base stood still; None when it never stood still.
+fn braking(samples: &[(Duration, f64)]) -> Option<(Duration, Duration)> {
+    let still = samples.iter().position(|&(_, v)| v < 1e-9)?;
+    let mut start = still;
+    while start > 0 && samples[start - 1].1 > samples[start].1 {
+        start -= 1;
+    }
+    // The ramp's first command is the first one below what was commanded before it.
+    let onset = samples[(start + 1).min(still)].0;
+    Some((onset, samples[still].0))
+}
+
+#[test]
+fn a_cut_laptop_link_stops_the_base_every_time_and_the_search_ends_found() {
+    if !can_run() {
+        return;
+    }
+    let _serial = common::serial();
+    let Some(link) = netns::Veth::make() else {
+        return skip_without_namespace();
+    };
+    let cuts: usize = std::env::var("CMAR_LINK_CUTS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let run = Deployment::start(link.ns(), link.robot_ip(), "cut");
+    // Watch the base's commands from the robot's side.
+    let keys = Keys::new("fetch").unwrap();
+    let watcher = Observer::open(
+        cmar_harness::secure::client(&run.certs, "laptop", &run.endpoint).expect("watcher"),
+        keys.clone(),
+        "watcher",
+    )
+    .expect("the watcher joins");
+    let (_sub, cmds) = watcher.subscribe(&keys.cmd_vel()).unwrap();
+    let mut measured = Vec::new();
+    for n in 0..cuts {
+        // Until the base has been commanded to move for 10 commands in a row.
+        let deadline = Instant::now() + Duration::from_secs(if n == 0 { 90 } else { 40 });
+        let mut moving_for = 0;
+        while moving_for < 10 && Instant::now() < deadline {
+            if let Ok(i) = cmds.recv_timeout(Duration::from_secs(1)) {
+                let moving = effort(&i.stamped.msg) > 0.05;
+                moving_for = if moving { moving_for + 1 } else { 0 };
+            }
+        }
+        if moving_for < 10 {
+            // The search ended (or stands still) before this cut: what was cut is measured.
+            assert!(n > 0, "the base never moved\n{}", run.logs());
+            break;
+        }
+        while cmds.try_recv().is_ok() {}
+        assert!(link.set_laptop_side(false), "cutting the link");
+        let cut = Instant::now();
+        let mut samples = Vec::new();
+        while cut.elapsed() < Duration::from_secs(2) {
+            if let Ok(i) = cmds.recv_timeout(Duration::from_millis(50)) {
+                samples.push((cut.elapsed(), effort(&i.stamped.msg)));
+            }
+        }
+        assert!(link.set_laptop_side(true), "restoring the link");
+        let (onset, still) = braking(&samples).unwrap_or_else(|| {
+            panic!(
+                "cut {n}: the base did not stop within 2 s\n{samples:?}\n{}",
+                run.logs()
+            )
+        });
+        let after: f64 = samples
+            .iter()
+            .filter(|(t, _)| *t > still)
+            .map(|(_, v)| *v)
+            .fold(0.0, f64::max);
+        assert!(
+            after < 1e-9,
+            "cut {n}: the base was commanded to move again ({after}) while the link was down"
+        );
+        eprintln!(
+            "cut {n}: braking from {:.3} s, standstill at {:.3} s",
+            onset.as_secs_f64(),
+            still.as_secs_f64()
+        );
+        measured.push(onset.as_secs_f64());
+    }
+    measured.sort_by(f64::total_cmp);
+    eprintln!(
+        "{} cuts: braking began after {:.3} s at most, median {:.3} s",
+        measured.len(),
+        measured.last().copied().unwrap_or(f64::NAN),
+        measured[measured.len() / 2]
+    );
+    run.ends_found(Duration::from_secs(300));
+}
+
+#[test]
+fn a_search_over_100_ms_each_way_and_2_percent_loss_ends_found() {
+    if !can_run() {
+        return;
+    }
+    let _serial = common::serial();
+    let Some(link) = netns::Lossy::make(Duration::from_millis(100), 0.02, 7) else {
+        return skip_without_namespace();
+    };
+    let started = Instant::now();
+    let run = Deployment::start(link.ns(), link.robot_ip(), "lossy");
+    let robot_log = run.ends_found(Duration::from_secs(300));
+    let holds = robot_log.matches("the planner is silent").count();
+    let (sent, lost) = (
+        link.counts
+            .forwarded
+            .load(std::sync::atomic::Ordering::Relaxed),
+        link.counts
+            .dropped
+            .load(std::sync::atomic::Ordering::Relaxed),
+    );
+    eprintln!(
+        "lossy link: {sent} packets through, {lost} dropped ({:.1} %), {holds} holds for a \
+         silent planner, {:.1} s in all",
+        100.0 * lost as f64 / (sent + lost).max(1) as f64,
+        started.elapsed().as_secs_f64()
+    );
+    assert!(lost > 0, "the link dropped nothing");
+}
