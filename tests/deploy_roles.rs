@@ -6,10 +6,10 @@
 //! and the task; SIGINT stops both roles cleanly. A file without certificates is
 //! refused unless `--insecure`.
 //!
-//! The ignored test also kills the laptop mid-search (SIGKILL, as a crash) and starts it
+//! The second test also kills the laptop mid-search (SIGKILL, as a crash) and starts it
 //! again: its planner takes back its objects, map and task from the robot's memory store
-//! and the same search ends found (not in the test command: 3 of 22 runs failed). `cmar memory show` lists what the store keeps, from the running
-//! deployment and offline, and `cmar memory clear` discards it.
+//! and the same search ends found. `cmar memory show` lists what the store keeps, from
+//! the running deployment and offline, and `cmar memory clear` discards it.
 //!
 //! Without `roscore` or the venv's Python this prints why and passes, except under
 //! `CI=true`, where both must be there (`scripts/setup.sh` installs them).
@@ -32,9 +32,6 @@ fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
 }
 
 #[test]
-#[ignore = "in 3 of 22 runs the laptop started after the crash never came up, or its \
-            path queries to mapping timed out five times; cargo test --profile ci \
-            --test deploy_roles -- --ignored"]
 fn a_laptop_killed_mid_search_takes_its_memory_back_and_the_search_ends_found() {
     deployment(true);
 }

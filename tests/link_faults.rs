@@ -27,12 +27,17 @@ use cmar_msgs::{Keys, Msg};
 use cmar_runtime::Observer;
 use common::{cmar_cmd, log_tails, Background};
 
-const NAMES: [&str; 5] = ["robot", "sim-ros", "detector", "laptop", "task"];
+const NAMES: [&str; 7] = [
+    "router", "router2", "robot", "sim-ros", "detector", "laptop", "task",
+];
 
 /// A running deployment across a link: the robot here, the laptop in `ns`, a search for
 /// the remote asked from the robot's side (so a cut does not cut the operator off).
 struct Deployment {
     dir: PathBuf,
+    file: String,
+    /// `cmar deploy router`, when the router runs on its own.
+    router: Option<Background>,
     robot: Background,
     _helpers: (Background, Background),
     laptop: Background,
@@ -43,7 +48,7 @@ struct Deployment {
 }
 
 impl Deployment {
-    fn start(ns: &str, robot_ip: &str, name: &str) -> Self {
+    fn start(ns: &str, robot_ip: &str, name: &str, separate_router: bool) -> Self {
         let python = common::ros_and_venv_python().expect("checked by the caller");
         let dir = std::env::temp_dir().join(format!("cmar-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
@@ -57,24 +62,19 @@ impl Deployment {
             &file,
             format!(
                 "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
-                 ros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
+                 ros_master = \"{}\"\nmemory = \"{}\"\nseparate_router = {separate_router}\n\
+                 [laptop]\nconnect = \"{endpoint}\"\n",
                 core.uri(),
                 dir.join("memory.redb").display()
             ),
         )
         .unwrap();
         let file_s = file.display().to_string();
+        let router = separate_router.then(|| Self::router(&file_s, &dir, "router"));
         let mut c = cmar_cmd();
         c.args(["deploy", "robot", "--config", &file_s]);
         let robot = Background::spawn(c, "robot", &dir);
-        let router = endpoint.trim_start_matches("tls/").to_string();
-        assert!(
-            common::eventually(Duration::from_secs(30), || {
-                std::net::TcpStream::connect(&router).is_ok()
-            }),
-            "the robot's router did not come up\n{}",
-            log_tails(&dir, &NAMES)
-        );
+        Self::listening(&endpoint, &dir);
         let helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
         let mut c = Command::new("ip");
         c.current_dir(common::repo())
@@ -94,6 +94,8 @@ impl Deployment {
         let task = Background::adopt(c.stdin(Stdio::null()).stderr(log).spawn().unwrap());
         Self {
             dir,
+            file: file_s,
+            router,
             robot,
             _helpers: helpers,
             laptop,
@@ -102,6 +104,52 @@ impl Deployment {
             certs,
             endpoint,
         }
+    }
+
+    fn router(file: &str, dir: &std::path::Path, log: &'static str) -> Background {
+        let mut c = cmar_cmd();
+        c.args(["deploy", "router", "--config", file]);
+        Background::spawn(c, log, dir)
+    }
+
+    /// Waits for the router to accept connections.
+    fn listening(endpoint: &str, dir: &std::path::Path) {
+        let router = endpoint.trim_start_matches("tls/").to_string();
+        assert!(
+            common::eventually(Duration::from_secs(30), || {
+                std::net::TcpStream::connect(&router).is_ok()
+            }),
+            "the robot's router did not come up\n{}",
+            log_tails(dir, &NAMES)
+        );
+    }
+
+    /// Waits for the planner's first decision of the search.
+    fn first_decision(&self) {
+        let decided = || {
+            std::fs::read_to_string(self.dir.join("task.log"))
+                .unwrap_or_default()
+                .lines()
+                .any(|l| l.starts_with("  1: "))
+        };
+        assert!(
+            common::eventually(Duration::from_secs(120), decided),
+            "no first decision\n{}",
+            self.logs()
+        );
+    }
+
+    /// Whether `cmar status` sees all five nodes and the task running.
+    fn all_back(&self) -> bool {
+        let o = common::cmar_output(&[
+            "status",
+            "--config",
+            &self.file,
+            "--endpoint",
+            &self.endpoint,
+        ]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        o.status.success() && out.contains("nodes: 5/5 alive") && out.contains("task: running")
     }
 
     fn logs(&self) -> String {
@@ -121,6 +169,9 @@ impl Deployment {
         let robot_log = std::fs::read_to_string(self.dir.join("robot.log")).unwrap_or_default();
         assert!(self.laptop.interrupt(), "{}", self.logs());
         assert!(self.robot.interrupt(), "{}", self.logs());
+        if let Some(mut router) = self.router.take() {
+            assert!(router.interrupt(), "{}", self.logs());
+        }
         let end = std::fs::read_to_string(self.dir.join("task.out")).unwrap_or_default();
         eprintln!("{}", end.trim());
         let _ = std::fs::remove_dir_all(&self.dir);
@@ -177,7 +228,7 @@ fn a_cut_laptop_link_stops_the_base_every_time_and_the_search_ends_found() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(3);
-    let run = Deployment::start(link.ns(), link.robot_ip(), "cut");
+    let run = Deployment::start(link.ns(), link.robot_ip(), "cut", false);
     // Watch the base's commands from the robot's side.
     let keys = Keys::new("fetch").unwrap();
     let watcher = Observer::open(
@@ -255,7 +306,7 @@ fn a_search_over_100_ms_each_way_and_2_percent_loss_ends_found() {
         return skip_without_namespace();
     };
     let started = Instant::now();
-    let run = Deployment::start(link.ns(), link.robot_ip(), "lossy");
+    let run = Deployment::start(link.ns(), link.robot_ip(), "lossy", false);
     let robot_log = run.ends_found(Duration::from_secs(300));
     let holds = robot_log.matches("the planner is silent").count();
     let (sent, lost) = (
@@ -273,4 +324,36 @@ fn a_search_over_100_ms_each_way_and_2_percent_loss_ends_found() {
         started.elapsed().as_secs_f64()
     );
     assert!(lost > 0, "the link dropped nothing");
+}
+
+#[test]
+fn a_router_killed_and_restarted_is_rejoined_by_every_peer_and_the_search_ends_found() {
+    if !can_run() {
+        return;
+    }
+    let _serial = common::serial();
+    let Some(link) = netns::Veth::make() else {
+        return skip_without_namespace();
+    };
+    let mut run = Deployment::start(link.ns(), link.robot_ip(), "router", true);
+    run.first_decision();
+    // SIGKILL, as a crash; back 2 s later on the same address.
+    run.router.as_mut().expect("a separate router").kill();
+    let killed = Instant::now();
+    std::thread::sleep(Duration::from_secs(2));
+    run.router = Some(Deployment::router(&run.file, &run.dir, "router2"));
+    Deployment::listening(&run.endpoint, &run.dir);
+    let back = Instant::now();
+    assert!(
+        common::eventually(Duration::from_secs(60), || run.all_back()),
+        "not every peer re-joined the restarted router\n{}",
+        run.logs()
+    );
+    eprintln!(
+        "router restarted {:.1} s after the kill; all five nodes and the task heard again \
+         {:.1} s after that",
+        back.duration_since(killed).as_secs_f64(),
+        back.elapsed().as_secs_f64()
+    );
+    run.ends_found(Duration::from_secs(300));
 }

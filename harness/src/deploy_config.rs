@@ -66,6 +66,11 @@ pub struct RobotRole {
     /// The robot's memory store (redb): what every node learnt, kept across restarts.
     #[serde(default = "default_memory")]
     pub memory: PathBuf,
+    /// The router runs as its own service (`cmar deploy router`) rather than inside
+    /// `cmar deploy robot`: either can then restart without the other, and the nodes
+    /// re-join a restarted router by themselves.
+    #[serde(default)]
+    pub separate_router: bool,
 }
 
 /// The laptop's side: reasoning, and optionally the LLM gateway.

@@ -31,6 +31,10 @@ pub enum DeployCommand {
     /// On the robot: the router, the hardware bridge and every node but the planner.
     #[command(after_help = "Example: cmar deploy robot --config config/deploy/fetch.toml")]
     Robot(DeployFile),
+    /// On the robot, as its own service: only the router (TLS, access control), for a
+    /// file with `robot.separate_router = true`.
+    #[command(after_help = "Example: cmar deploy router --config config/deploy/fetch.toml")]
+    Router(DeployFile),
     /// On the laptop: the planner (and the LLM gateway when the file says so).
     #[command(after_help = "Example: cmar deploy laptop --config config/deploy/fetch.toml")]
     Laptop(DeployFile),
@@ -39,6 +43,7 @@ pub enum DeployCommand {
 pub fn run(cmd: &DeployCommand) -> Result<()> {
     match cmd {
         DeployCommand::Robot(file) => robot(&file.load()?),
+        DeployCommand::Router(file) => router(&file.load()?),
         DeployCommand::Laptop(file) => laptop(&file.load()?),
     }
 }
@@ -144,17 +149,15 @@ pub fn robot(cfg: &DeployConfig) -> Result<()> {
         config.ros.master = master.clone();
     }
     let stop = crate::net::shutdown_flag()?;
-    let router = crate::net::open_router(&cfg.net(&cfg.robot.listen, ROBOT))?;
-    eprintln!(
-        "cmar deploy robot: router {} on {}{}",
-        router.zid(),
-        cfg.robot.listen,
-        if cfg.certs.is_some() {
-            " (TLS, mutual authentication, access control)"
-        } else {
-            ""
-        }
-    );
+    let router = if cfg.robot.separate_router {
+        eprintln!(
+            "cmar deploy robot: the router runs on its own (cmar deploy router) on {}",
+            cfg.robot.listen
+        );
+        None
+    } else {
+        Some(open_router(cfg, "robot")?)
+    };
     let net = cfg.net(&cfg.robot_local_endpoint(), ROBOT);
     let keys = Keys::new(&params.robot.id)?;
     let store_session = zenoh::open(crate::net::peer_config(&net)?)
@@ -191,11 +194,43 @@ pub fn robot(cfg: &DeployConfig) -> Result<()> {
     std::thread::sleep(Duration::from_millis(200));
     drop(served);
     let _ = store_session.close().wait();
+    if let Some(router) = router {
+        router
+            .close()
+            .wait()
+            .map_err(|e| anyhow!("closing the router: {e}"))?;
+    }
+    result
+}
+
+/// The robot's router on `robot.listen` (TLS, mutual authentication and the access
+/// rules when the file has certificates); `role` names the command in what it prints.
+fn open_router(cfg: &DeployConfig, role: &str) -> Result<zenoh::Session> {
+    let router = crate::net::open_router(&cfg.net(&cfg.robot.listen, ROBOT))?;
+    eprintln!(
+        "cmar deploy {role}: router {} on {}{}",
+        router.zid(),
+        cfg.robot.listen,
+        if cfg.certs.is_some() {
+            " (TLS, mutual authentication, access control)"
+        } else {
+            ""
+        }
+    );
+    Ok(router)
+}
+
+/// The robot's router alone, until SIGINT or SIGTERM.
+pub fn router(cfg: &DeployConfig) -> Result<()> {
+    let stop = crate::net::shutdown_flag()?;
+    let router = open_router(cfg, "router")?;
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
     router
         .close()
         .wait()
-        .map_err(|e| anyhow!("closing the router: {e}"))?;
-    result
+        .map_err(|e| anyhow!("closing the router: {e}"))
 }
 
 /// The laptop: the planner with the file's method, as identity `laptop`, connected to
