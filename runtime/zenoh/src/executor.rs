@@ -15,7 +15,7 @@ use cmar_msgs::{Keys, Msg, Stamped, TickDone};
 use cmar_node::{Ctx, Graph, Node, QueryError, QueryPort};
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::Query;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -254,9 +254,14 @@ impl Shell {
         };
         let mut publishers = BTreeMap::new();
         for key in &spec.publishes {
+            let priority = match options.clock {
+                Clock::Simulated => Priority::Data,
+                Clock::WallClock => wall_clock_priority(&keys, key),
+            };
             let p = session
                 .declare_publisher(key.clone())
                 .congestion_control(congestion)
+                .priority(priority)
                 .wait()
                 .map_err(|e| z("publishing on", key, e))?;
             publishers.insert(key.clone(), p);
@@ -594,6 +599,31 @@ impl Shell {
             self.halted = true;
         }
         Ok(())
+    }
+}
+
+/// By the wall clock the small messages that the base's safety and the search's progress
+/// hang on go ahead of camera frames and maps. Zenoh queues each priority apart, so a
+/// frame in transit (megabytes, many batches) cannot hold them up or, since puts drop
+/// rather than block there, have them dropped while its batches fill the queue.
+fn wall_clock_priority(keys: &Keys, key: &str) -> Priority {
+    let control = [
+        keys.odom(),
+        keys.cmd_vel(),
+        keys.goal(),
+        keys.actuation_status(),
+        keys.task_request(),
+        keys.task_status(),
+        keys.joints(),
+        keys.head(),
+        keys.articulate(),
+        keys.estop(),
+        keys.safety_status(),
+    ];
+    if control.iter().any(|k| k == key) {
+        Priority::InteractiveHigh
+    } else {
+        Priority::Data
     }
 }
 
