@@ -272,3 +272,17 @@ pub fn issue_certs(dir: &Path, robot_host: Option<&str>) -> PathBuf {
     }
     certs
 }
+
+/// Waits up to 320 s for the `cmar task` in `task` to end; panics (with the logs of
+/// `names` in `dir`) unless it ended "done: found". Returns what it printed on stdout
+/// (`dir/task.out`).
+pub fn task_ends_found(task: &mut Background, dir: &Path, names: &[&str]) -> String {
+    let ended = task.wait_for(Duration::from_secs(320));
+    let out = std::fs::read_to_string(dir.join("task.out")).unwrap_or_default();
+    assert!(
+        ended == Some(true) && out.contains("done: found"),
+        "task ended {ended:?}: {out}\n{}",
+        log_tails(dir, names)
+    );
+    out
+}

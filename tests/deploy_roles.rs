@@ -137,13 +137,7 @@ fn deployment(crash: bool) {
     if crash {
         laptop = crash_and_restart(laptop, &mut task, &file_s, &dir);
     }
-    let ended = task.wait_for(Duration::from_secs(320));
-    let out = std::fs::read_to_string(dir.join("task.out")).unwrap_or_default();
-    assert!(
-        ended == Some(true) && out.contains("done: found"),
-        "task ended {ended:?}: {out}\n{}",
-        logs(&dir, &names)
-    );
+    let out = common::task_ends_found(&mut task, &dir, &names);
     eprintln!("{}", out.trim());
     if crash {
         let restarted = std::fs::read_to_string(dir.join("laptop2.log")).unwrap();

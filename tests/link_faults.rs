@@ -9,6 +9,8 @@
 //!   each time (the planner's status goes silent; actuation brakes and holds), stay
 //!   still while the link is down, and the same search must end found once it is back.
 //!   Each cut prints when the braking ramp began and when the base stood still.
+//! - A narrow link: the veth pair shaped to `NARROW_KBIT` each way (`tc qdisc ... tbf`);
+//!   the search must end found.
 //! - Latency and loss: two TUN devices joined by the test's own forwarder, 100 ms each
 //!   way and 2 % of the packets dropped each way; the search must end found.
 //!
@@ -26,6 +28,9 @@ use cmar_fetch_ros1::rosmaster::RosCore;
 use cmar_msgs::{Keys, Msg};
 use cmar_runtime::Observer;
 use common::{cmar_cmd, log_tails, Background};
+
+/// The narrow link's rate each way, kbit/s (`CMAR_LINK_KBIT` to try another).
+const NARROW_KBIT: u32 = 500;
 
 const NAMES: [&str; 7] = [
     "router", "router2", "robot", "sim-ros", "detector", "laptop", "task",
@@ -179,6 +184,14 @@ impl Deployment {
     }
 }
 
+/// The variable `name` parsed, else `default`.
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
 /// roscore and the venv; false (printing why) when they are missing outside CI.
 fn can_run() -> bool {
     common::ros_and_venv_python().is_some()
@@ -224,10 +237,7 @@ fn a_cut_laptop_link_stops_the_base_every_time_and_the_search_ends_found() {
     let Some(link) = netns::Veth::make() else {
         return skip_without_namespace();
     };
-    let cuts: usize = std::env::var("CMAR_LINK_CUTS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(3);
+    let cuts: usize = env_or("CMAR_LINK_CUTS", 3);
     let run = Deployment::start(link.ns(), link.robot_ip(), "cut", false);
     // Watch the base's commands from the robot's side.
     let keys = Keys::new("fetch").unwrap();
@@ -324,6 +334,33 @@ fn a_search_over_100_ms_each_way_and_2_percent_loss_ends_found() {
         started.elapsed().as_secs_f64()
     );
     assert!(lost > 0, "the link dropped nothing");
+}
+
+#[test]
+fn a_search_over_a_narrow_link_ends_found() {
+    if !can_run() {
+        return;
+    }
+    let _serial = common::serial();
+    let Some(link) = netns::Veth::make() else {
+        return skip_without_namespace();
+    };
+    let kbit: u32 = env_or("CMAR_LINK_KBIT", NARROW_KBIT);
+    assert!(link.shape(kbit), "shaping the link with tc tbf");
+    let started = Instant::now();
+    let run = Deployment::start(link.ns(), link.robot_ip(), "narrow", false);
+    let robot_log = run.ends_found(Duration::from_secs(300));
+    let holds = robot_log.matches("the planner is silent").count();
+    let [(to_laptop, lost_out), (to_robot, lost_in)] = link.shaped();
+    eprintln!(
+        "narrow link, {kbit} kbit/s each way: found in {:.1} s; {:.1} MB to the laptop and \
+         {:.1} MB back, {lost_out} and {lost_in} packets dropped by the shapers; {holds} holds \
+         for a silent planner",
+        started.elapsed().as_secs_f64(),
+        to_laptop as f64 / 1e6,
+        to_robot as f64 / 1e6
+    );
+    assert!(to_laptop > 0, "nothing went through the shaper");
 }
 
 #[test]

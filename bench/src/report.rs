@@ -423,6 +423,7 @@ mod tests {
             steps: 3,
             reasoner_calls: 0,
             tokens: 0,
+            fallbacks: 0,
         }
     }
 

@@ -340,6 +340,7 @@ pub fn supervise(
                 steps: status.map(|s| s.steps).unwrap_or(0),
                 reasoner_calls: 0,
                 tokens: 0,
+                fallbacks: 0,
             };
             return Ok(outcome(&status, &gt, started.elapsed().as_secs_f64()));
         }

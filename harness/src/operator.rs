@@ -142,6 +142,7 @@ pub fn follow_task(
     let started = Instant::now();
     let limit = Duration::from_secs_f64(timeout_s);
     let mut running = false;
+    let mut fallbacks = 0;
     loop {
         if stop.load(Ordering::SeqCst) {
             bail!("interrupted (the robot goes on with the task)");
@@ -172,22 +173,41 @@ pub fn follow_task(
         let Msg::TaskStatus(s) = input.stamped.msg else {
             continue;
         };
+        if running && s.fallbacks > fallbacks {
+            fallbacks = s.fallbacks;
+            eprintln!(
+                "cmar: the embedded fallback has answered {fallbacks} of {} reasoner \
+                 questions (the LLM was absent, late or wrong)",
+                s.reasoner_calls
+            );
+        }
         match &s.state {
             TaskState::Running => running = true,
             _ if !running && s.steps > 0 => {} // the previous task's end, repeated
             TaskState::Done { instance } => {
                 println!(
-                    "done: found (instance {instance:?}) after {} steps, {:.1} s",
+                    "done: found (instance {instance:?}) after {} steps, {:.1} s{}",
                     s.steps,
-                    started.elapsed().as_secs_f64()
+                    started.elapsed().as_secs_f64(),
+                    reasoner_use(&s)
                 );
                 return Ok(s);
             }
             TaskState::Failed(why) => {
-                println!("failed after {} steps: {why}", s.steps);
+                println!("failed after {} steps: {why}{}", s.steps, reasoner_use(&s));
                 return Ok(s);
             }
         }
+    }
+}
+
+/// What a task asked of its reasoner, as `cmar task` and `cmar status` print it: nothing
+/// when it asked nothing.
+fn reasoner_use(s: &TaskStatus) -> String {
+    match (s.reasoner_calls, s.fallbacks) {
+        (0, 0) => String::new(),
+        (calls, 0) => format!("; {calls} reasoner calls"),
+        (calls, f) => format!("; {calls} reasoner calls, {f} answered by the embedded fallback"),
     }
 }
 
@@ -241,13 +261,14 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     }
     match task {
         Some(s) => println!(
-            "task: {} after {} steps",
+            "task: {} after {} steps{}",
             match &s.state {
                 TaskState::Running => "running".to_string(),
                 TaskState::Done { instance } => format!("done: found (instance {instance:?})"),
                 TaskState::Failed(why) => format!("failed: {why}"),
             },
-            s.steps
+            s.steps,
+            reasoner_use(&s)
         ),
         None => println!("task: no status heard"),
     }

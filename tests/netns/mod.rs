@@ -123,6 +123,56 @@ impl Veth {
         &self.plan.robot_ip
     }
 
+    /// `tc` here, or with `in_ns` inside the laptop's namespace.
+    fn tc(&self, in_ns: bool) -> Command {
+        let mut c = Command::new(if in_ns { "ip" } else { "tc" });
+        if in_ns {
+            c.args(["netns", "exec", &self.plan.ns, "tc"]);
+        }
+        c.stderr(Stdio::null());
+        c
+    }
+
+    /// Shapes both ends' egress to `kbit` kbit/s with a token bucket (`tc qdisc ... tbf`,
+    /// 20 ms of burst, at most 100 ms queued): a narrow link, each way.
+    pub fn shape(&self, kbit: u32) -> bool {
+        let burst = format!("{}b", (kbit as usize * 1000 / 8 / 50).max(4096));
+        let rate = format!("{kbit}kbit");
+        [(false, &self.plan.robot_if), (true, &self.plan.laptop_if)]
+            .into_iter()
+            .all(|(in_ns, dev)| {
+                self.tc(in_ns)
+                    .args(["qdisc", "add", "dev", dev, "root", "tbf", "rate", &rate])
+                    .args(["burst", &burst, "latency", "100ms"])
+                    .stdout(Stdio::null())
+                    .status()
+                    .is_ok_and(|s| s.success())
+            })
+    }
+
+    /// `(bytes sent, packets dropped)` by each end's shaper, the robot's end first.
+    pub fn shaped(&self) -> [(u64, u64); 2] {
+        [(false, &self.plan.robot_if), (true, &self.plan.laptop_if)].map(|(in_ns, dev)| {
+            let out = self
+                .tc(in_ns)
+                .args(["-s", "qdisc", "show", "dev", dev])
+                .output()
+                .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+                .unwrap_or_default();
+            // " Sent 123 bytes 4 pkt (dropped 5, overlimits 6 requeues 0)"
+            let words: Vec<&str> = out.split_whitespace().collect();
+            let after = |w: &str| {
+                words
+                    .iter()
+                    .position(|x| *x == w)
+                    .and_then(|i| words.get(i + 1))
+                    .and_then(|v| v.trim_end_matches(',').parse().ok())
+                    .unwrap_or(0)
+            };
+            (after("Sent"), after("(dropped"))
+        })
+    }
+
     /// Sets the laptop's end of the link down (a cut) or up again.
     pub fn set_laptop_side(&self, up: bool) -> bool {
         let state = if up { "up" } else { "down" };

@@ -504,6 +504,7 @@ impl Node for PlannerNode {
                     steps: task.steps,
                     reasoner_calls: usage.calls,
                     tokens: usage.tokens,
+                    fallbacks: usage.fallbacks,
                 }),
             );
         }

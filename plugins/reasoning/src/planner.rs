@@ -237,6 +237,7 @@ pub fn usage_of(calls: u32, reasoner: &dyn cmar_commonsense::Reasoner) -> Usage 
     Usage {
         calls,
         tokens: a.prompt_tokens + a.completion_tokens,
+        fallbacks: a.fallbacks.len() as u32,
     }
 }
 
@@ -245,6 +246,8 @@ pub fn usage_of(calls: u32, reasoner: &dyn cmar_commonsense::Reasoner) -> Usage 
 pub struct Usage {
     pub calls: u32,
     pub tokens: u64,
+    /// Questions the embedded fallback answered.
+    pub fallbacks: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

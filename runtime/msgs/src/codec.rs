@@ -1,7 +1,7 @@
 //! Wire codecs. A payload is the envelope header (tick, seq, source) followed by the
 //! body, in bincode's legacy layout (fixed-width little-endian, the layout the Python
 //! bridge mirrors) or in JSON. The encoding string names format, schema and version:
-//! `application/bincode;cmar.Odometry/1` or `application/json;cmar.Odometry/1`.
+//! `application/bincode;cmar.Odometry/2` or `application/json;cmar.Odometry/2`.
 //!
 //! Decoding is bounded by the payload: bincode's limit is the payload's own length, so a
 //! length prefix is checked against the bytes that are left before anything is

@@ -39,7 +39,8 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 /// Version of this contract; bump it when a key or a schema changes incompatibly.
-pub const CONTRACT_VERSION: u16 = 1;
+/// 2: `TaskStatus` counts the questions the embedded fallback answered.
+pub const CONTRACT_VERSION: u16 = 2;
 
 /// The schema of a payload. Its name and version travel in the zenoh `Encoding`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

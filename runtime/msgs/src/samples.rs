@@ -226,6 +226,7 @@ pub fn sample(schema: Schema) -> Msg {
             steps: 4,
             reasoner_calls: 3,
             tokens: 1200,
+            fallbacks: 1,
         }),
         Schema::SimControl => Msg::SimControl(SimControl::Reset {
             episode_json: "{}".into(),

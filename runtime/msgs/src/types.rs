@@ -480,6 +480,9 @@ pub struct TaskStatus {
     pub steps: u32,
     pub reasoner_calls: u32,
     pub tokens: u64,
+    /// Reasoner questions the embedded fallback answered because the LLM behind the
+    /// configured backend was absent, late or wrong (0 on the embedded backend).
+    pub fallbacks: u32,
 }
 
 /// The planner's latest decision, for logs and visualisation.

@@ -2,7 +2,7 @@
 u64 lengths, u32 enum variant indices, 1-byte Option tags) and serde_json's externally
 tagged JSON, for the schemas the bridge speaks. Mirrors `runtime/msgs/src/codec.rs` and
 `types.rs`: a payload is `(tick u64, seq u64, source String, body)` and the encoding string
-is `application/bincode;cmar.<Schema>/1` (or `application/json;...`).
+is `application/bincode;cmar.<Schema>/2` (or `application/json;...`).
 
 Values are plain Python: a struct is a dict, a fixed array or tuple a list/tuple, an
 enum value a `(variant, payload)` pair with payload None for unit variants. Vec<f32> and
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
 
 
 class WireError(ValueError):
@@ -120,6 +120,7 @@ SCHEMAS: dict[str, Any] = {
         ("steps", "u32"),
         ("reasoner_calls", "u32"),
         ("tokens", "u64"),
+        ("fallbacks", "u32"),
     ),
     "SimControl": enum(("Reset", struct_(("episode_json", "str"))), ("Stop", None)),
     "SimReply": enum(("Ok", None), ("Error", "str")),

@@ -110,7 +110,7 @@ CASES = [
         30,
         2,
         "reasoning",
-        {"state": ("Done", {"instance": 40}), "steps": 11, "reasoner_calls": 0, "tokens": 0},
+        {"state": ("Done", {"instance": 40}), "steps": 11, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0},
     ),
     (
         "task_status_failed",
@@ -118,7 +118,7 @@ CASES = [
         31,
         3,
         "reasoning",
-        {"state": ("Failed", "step limit"), "steps": 50, "reasoner_calls": 2, "tokens": 1234},
+        {"state": ("Failed", "step limit"), "steps": 50, "reasoner_calls": 2, "tokens": 1234, "fallbacks": 1},
     ),
     ("sim_control_reset", "SimControl", 0, 0, "supervisor", ("Reset", {"episode_json": '{"seed": 2}'})),
     ("sim_reply_error", "SimReply", 3, 0, "sim", ("Error", "start: the robot's footprint collides")),
@@ -159,7 +159,8 @@ def normalise(v):
 def test_python_bincode_is_byte_identical_to_rust(name, schema, tick, seq, source, body):
     golden = (GOLDEN / f"{name}.bin").read_bytes()
     enc, payload = wire.encode(schema, tick, seq, source, body)
-    assert enc == f"application/bincode;cmar.{schema}/1"
+    # Contract 2: CONTRACT_VERSION of runtime/msgs/src/keys.rs.
+    assert enc == f"application/bincode;cmar.{schema}/2"
     assert payload == golden, f"{name}: python wrote {len(payload)} bytes, rust {len(golden)}"
     back = wire.decode(enc, golden, expected=schema)
     assert (back["tick"], back["seq"], back["source"]) == (tick, seq, source)

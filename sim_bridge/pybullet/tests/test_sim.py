@@ -220,7 +220,7 @@ def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, 
 def test_a_terminal_status_freezes_the_ground_truth_and_stops_ticking(core):
     core.on_tick()
     core.on_input(core.keys.task_status, "TaskStatus",
-                  {"state": ("Failed", "gave up"), "steps": 3, "reasoner_calls": 0, "tokens": 0})
+                  {"state": ("Failed", "gave up"), "steps": 3, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0})
     gt = core.ground_truth()
     assert gt["finished"] and core.is_idle()
     out, _ = core.on_tick()

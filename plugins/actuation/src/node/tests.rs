@@ -435,6 +435,7 @@ fn a_silent_planner_holds_the_base_and_the_goal_goes_on_when_it_is_heard_again()
                 steps: 1,
                 reasoner_calls: 0,
                 tokens: 0,
+                fallbacks: 0,
             }),
         )
     };

@@ -1,0 +1,221 @@
+//! The LLM gateway killed mid-search (fault d). The deployment of `tests/deploy_roles.rs`
+//! (robot and laptop over TLS with access control, the ROS emulator and the example
+//! detector), with the laptop's planner on `commonsense.backend = "gateway"` and the
+//! gateway as its own process (`cmar peer llm-gateway`, identity `gateway`) in front of a
+//! stand-in chat-completions server: it ranks the options it is offered in the order
+//! offered, and answers any other question with a 503, so those fall back from the start.
+//! Once the gateway has answered, it is killed (SIGKILL); the planner's embedded
+//! fallback must answer from then on, the search must end found, and the operator's
+//! `cmar task` must say the fallback answered.
+//!
+//! Without `roscore` or the venv's Python this prints why and passes, except under
+//! `CI=true`, where both must be there.
+
+mod common;
+#[path = "../plugins/commonsense/tests/common/mod.rs"]
+mod fake_llm;
+
+use std::fs::File;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cmar_fetch_ros1::rosmaster::RosCore;
+use cmar_msgs::{Keys, Msg, TaskStatus};
+use cmar_runtime::Observer;
+use common::{cmar_cmd as cmar, cmar_output as run, log_tails as logs, Background as Proc};
+use fake_llm::{last_user_message, FakeLlm, Reply};
+
+/// The option ids of a ranking prompt (its `- <id>: ...` lines; an id may hold a colon,
+/// as `area:0` does), None for any other.
+fn offered(prompt: &str) -> Option<Vec<String>> {
+    let ranking = prompt.contains("These are the options you can choose from:")
+        || prompt.contains("These are the places it may be now:");
+    ranking.then(|| {
+        prompt
+            .lines()
+            .filter_map(|l| {
+                l.strip_prefix("- ")?
+                    .split_once(": ")
+                    .map(|(id, _)| id.to_string())
+            })
+            .collect()
+    })
+}
+
+/// `config/cmar.toml` with the gateway backend, the gateway's LLM at `base_url`, and no
+/// retries of a refused question.
+fn gateway_params(base_url: &str) -> String {
+    let text = std::fs::read_to_string(common::repo().join("config/cmar.toml")).unwrap();
+    let mut out = text;
+    for (from, to) in [
+        (
+            "backend = \"embedded\"",
+            "backend = \"gateway\"".to_string(),
+        ),
+        (
+            "llm_base_url = \"http://127.0.0.1:8000/v1\"",
+            format!("llm_base_url = \"{base_url}\""),
+        ),
+        ("llm_retries = 3", "llm_retries = 0".to_string()),
+    ] {
+        assert!(
+            out.contains(from),
+            "config/cmar.toml no longer has `{from}`"
+        );
+        out = out.replacen(from, &to, 1);
+    }
+    out
+}
+
+#[test]
+fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
+    let Some(python) = common::ros_and_venv_python() else {
+        return;
+    };
+    let _serial = common::serial();
+    let ranked = Arc::new(AtomicUsize::new(0));
+    let counter = ranked.clone();
+    let llm = FakeLlm::start(Arc::new(move |_, request| {
+        match offered(&last_user_message(request)) {
+            Some(ids) => {
+                counter.fetch_add(1, Ordering::SeqCst);
+                Reply::Content(
+                    serde_json::json!({"reasoning": "stand-in: in the order offered", "ranking": ids})
+                        .to_string(),
+                )
+            }
+            None => Reply::Status(503, None),
+        }
+    }));
+
+    let dir = std::env::temp_dir().join(format!("cmar-gateway-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let certs = common::issue_certs(&dir, None);
+    let certs_s = certs.display().to_string();
+    let o = run(&["certs", "issue", "gateway", "--dir", &certs_s]);
+    assert!(o.status.success(), "{}", common::output_text(&o));
+    let params = dir.join("cmar.toml");
+    std::fs::write(&params, gateway_params(&llm.base_url)).unwrap();
+    let params_s = params.display().to_string();
+    let core = RosCore::start().expect("roscore");
+    let endpoint = format!("tls/localhost:{}", common::free_port());
+    let file = dir.join("deploy.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "params = \"{params_s}\"\ncerts = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\n\
+             listen = \"{endpoint}\"\nros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\n\
+             connect = \"{endpoint}\"\n",
+            core.uri(),
+            dir.join("memory.redb").display()
+        ),
+    )
+    .unwrap();
+    let file_s = file.display().to_string();
+    let names = ["robot", "gateway", "sim-ros", "detector", "laptop", "task"];
+
+    let deploy = |role: &str| {
+        let mut c = cmar();
+        c.args(["deploy", role, "--config", &file_s]);
+        Proc::spawn(c, if role == "robot" { "robot" } else { "laptop" }, &dir)
+    };
+    let mut robot = deploy("robot");
+    let router = endpoint.trim_start_matches("tls/").to_string();
+    assert!(
+        common::eventually(Duration::from_secs(30), || {
+            std::net::TcpStream::connect(&router).is_ok()
+        }),
+        "the robot's router did not come up\n{}",
+        logs(&dir, &names)
+    );
+    let mut gateway = {
+        let mut c = cmar();
+        c.args(["peer", "llm-gateway", "--params", &params_s])
+            .args(["--certs", &certs_s, "--identity", "gateway"])
+            .args(["--endpoint", &endpoint]);
+        Proc::spawn(c, "gateway", &dir)
+    };
+    let _helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
+    let mut laptop = deploy("laptop");
+    let mut task = {
+        let mut c = cmar();
+        c.args(["task", "remote", "--config", &file_s, "--timeout", "300"])
+            .stdout(File::create(dir.join("task.out")).unwrap());
+        let log = File::create(dir.join("task.log")).unwrap();
+        Proc::adopt(c.stderr(log).spawn().expect("cmar task runs"))
+    };
+
+    // Once the planner has used an answer of the gateway's LLM (a question it asked that
+    // the fallback did not answer), the gateway dies.
+    let keys = Keys::new("fetch").unwrap();
+    let watcher = Observer::open(
+        cmar_harness::secure::client(&certs, "laptop", &endpoint).expect("watcher config"),
+        keys.clone(),
+        "watcher",
+    )
+    .expect("the watcher joins");
+    let (_sub, statuses) = watcher.subscribe(&keys.task_status()).unwrap();
+    let llm_answered = |s: &TaskStatus| s.reasoner_calls > s.fallbacks;
+    let deadline = Instant::now() + Duration::from_secs(150);
+    let mut before = None;
+    while before.is_none() && Instant::now() < deadline {
+        if let Ok(i) = statuses.recv_timeout(Duration::from_millis(200)) {
+            before = match i.stamped.msg {
+                Msg::TaskStatus(s) if llm_answered(&s) => Some(s),
+                _ => None,
+            };
+        }
+    }
+    let before = before.unwrap_or_else(|| {
+        panic!(
+            "the planner never used an answer of the gateway\n{}",
+            logs(&dir, &names)
+        )
+    });
+    gateway.kill();
+    let killed = Instant::now();
+    let (answered, asked) = (ranked.load(Ordering::SeqCst), llm.count());
+    let out = common::task_ends_found(&mut task, &dir, &names);
+    let planner = std::fs::read_to_string(dir.join("laptop.log")).unwrap_or_default();
+    let absent = planner
+        .lines()
+        .filter(|l| l.contains("falls back to embedded") && l.contains("absent"))
+        .count();
+    let late = planner
+        .lines()
+        .filter(|l| l.contains("falls back to embedded") && l.contains("no reply within"))
+        .count();
+    assert!(
+        absent + late > 0,
+        "nothing fell back for the gateway's absence\n{planner}"
+    );
+    assert!(
+        out.contains("answered by the embedded fallback"),
+        "`cmar task` does not say the fallback answered: {out}"
+    );
+    let told = std::fs::read_to_string(dir.join("task.log")).unwrap_or_default();
+    assert!(
+        told.contains("the embedded fallback has answered"),
+        "{told}"
+    );
+    assert_eq!(
+        llm.count(),
+        asked,
+        "the LLM was asked again after its gateway died"
+    );
+    eprintln!(
+        "gateway killed after {answered} rankings ({asked} questions to its LLM; the planner \
+         had asked {} and the fallback answered {}); then {absent} questions fell back for \
+         its absence and {late} for want of a reply; the search ended {:.0} s after the \
+         kill: {}",
+        before.reasoner_calls,
+        before.fallbacks,
+        killed.elapsed().as_secs_f64(),
+        out.trim()
+    );
+    assert!(laptop.interrupt(), "{}", logs(&dir, &names));
+    assert!(robot.interrupt(), "{}", logs(&dir, &names));
+    let _ = std::fs::remove_dir_all(&dir);
+}
