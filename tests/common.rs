@@ -286,3 +286,35 @@ pub fn task_ends_found(task: &mut Background, dir: &Path, names: &[&str]) -> Str
     );
     out
 }
+
+/// The deployment file both roles read: certificates from `certs`, the CMAR planner, the
+/// robot's router on `endpoint` with ROS master `ros_master` and its memory store at
+/// `memory`, the laptop connecting to `endpoint`. `top` lines (e.g. `params = "..."`)
+/// come first, `robot` lines go into `[robot]`.
+pub fn deploy_toml(
+    certs: &str,
+    endpoint: &str,
+    ros_master: &str,
+    memory: &Path,
+    top: &str,
+    robot: &str,
+) -> String {
+    format!(
+        "{top}certs = \"{certs}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
+         ros_master = \"{ros_master}\"\nmemory = \"{}\"\n{robot}[laptop]\nconnect = \"{endpoint}\"\n",
+        memory.display()
+    )
+}
+
+/// Waits up to 30 s for the router on `endpoint` (`tls/HOST:PORT`) to accept connections;
+/// panics with the logs of `names` in `dir` if it does not.
+pub fn router_listening(endpoint: &str, dir: &Path, names: &[&str]) {
+    let router = endpoint.trim_start_matches("tls/").to_string();
+    assert!(
+        eventually(Duration::from_secs(30), || {
+            std::net::TcpStream::connect(&router).is_ok()
+        }),
+        "the robot's router did not come up\n{}",
+        log_tails(dir, names)
+    );
+}

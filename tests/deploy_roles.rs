@@ -52,12 +52,7 @@ fn deployment(crash: bool) {
     let endpoint = format!("tls/localhost:{}", common::free_port());
     let file = dir.join("deploy.toml");
     let memory = dir.join("var/memory.redb");
-    let deploy = format!(
-        "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
-         ros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\nconnect = \"{endpoint}\"\n",
-        core.uri(),
-        memory.display()
-    );
+    let deploy = common::deploy_toml(&certs_s, &endpoint, core.uri(), &memory, "", "");
     std::fs::write(&file, &deploy).unwrap();
     let file_s = file.display().to_string();
 

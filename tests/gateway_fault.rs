@@ -104,12 +104,13 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
     let file = dir.join("deploy.toml");
     std::fs::write(
         &file,
-        format!(
-            "params = \"{params_s}\"\ncerts = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\n\
-             listen = \"{endpoint}\"\nros_master = \"{}\"\nmemory = \"{}\"\n[laptop]\n\
-             connect = \"{endpoint}\"\n",
+        common::deploy_toml(
+            &certs_s,
+            &endpoint,
             core.uri(),
-            dir.join("memory.redb").display()
+            &dir.join("memory.redb"),
+            &format!("params = \"{params_s}\"\n"),
+            "",
         ),
     )
     .unwrap();
@@ -122,14 +123,7 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
         Proc::spawn(c, if role == "robot" { "robot" } else { "laptop" }, &dir)
     };
     let mut robot = deploy("robot");
-    let router = endpoint.trim_start_matches("tls/").to_string();
-    assert!(
-        common::eventually(Duration::from_secs(30), || {
-            std::net::TcpStream::connect(&router).is_ok()
-        }),
-        "the robot's router did not come up\n{}",
-        logs(&dir, &names)
-    );
+    common::router_listening(&endpoint, &dir, &names);
     let mut gateway = {
         let mut c = cmar();
         c.args(["peer", "llm-gateway", "--params", &params_s])

@@ -65,12 +65,13 @@ impl Deployment {
         let file = dir.join("deploy.toml");
         std::fs::write(
             &file,
-            format!(
-                "certs = \"{certs_s}\"\nplanner = \"cmar\"\n[robot]\nlisten = \"{endpoint}\"\n\
-                 ros_master = \"{}\"\nmemory = \"{}\"\nseparate_router = {separate_router}\n\
-                 [laptop]\nconnect = \"{endpoint}\"\n",
+            common::deploy_toml(
+                &certs_s,
+                &endpoint,
                 core.uri(),
-                dir.join("memory.redb").display()
+                &dir.join("memory.redb"),
+                "",
+                &format!("separate_router = {separate_router}\n"),
             ),
         )
         .unwrap();
@@ -79,7 +80,7 @@ impl Deployment {
         let mut c = cmar_cmd();
         c.args(["deploy", "robot", "--config", &file_s]);
         let robot = Background::spawn(c, "robot", &dir);
-        Self::listening(&endpoint, &dir);
+        common::router_listening(&endpoint, &dir, &NAMES);
         let helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
         let mut c = Command::new("ip");
         c.current_dir(common::repo())
@@ -115,18 +116,6 @@ impl Deployment {
         let mut c = cmar_cmd();
         c.args(["deploy", "router", "--config", file]);
         Background::spawn(c, log, dir)
-    }
-
-    /// Waits for the router to accept connections.
-    fn listening(endpoint: &str, dir: &std::path::Path) {
-        let router = endpoint.trim_start_matches("tls/").to_string();
-        assert!(
-            common::eventually(Duration::from_secs(30), || {
-                std::net::TcpStream::connect(&router).is_ok()
-            }),
-            "the robot's router did not come up\n{}",
-            log_tails(dir, &NAMES)
-        );
     }
 
     /// Waits for the planner's first decision of the search.
@@ -379,7 +368,7 @@ fn a_router_killed_and_restarted_is_rejoined_by_every_peer_and_the_search_ends_f
     let killed = Instant::now();
     std::thread::sleep(Duration::from_secs(2));
     run.router = Some(Deployment::router(&run.file, &run.dir, "router2"));
-    Deployment::listening(&run.endpoint, &run.dir);
+    common::router_listening(&run.endpoint, &run.dir, &NAMES);
     let back = Instant::now();
     assert!(
         common::eventually(Duration::from_secs(60), || run.all_back()),
