@@ -3,14 +3,16 @@
 //! pair and for two cmar nodes under the zenoh executor, in the same run; then a
 //! 1 MiB × 30 Hz stream through the router, counting losses.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
-use cmar_msgs::{Keys, Msg};
+use cmar_msgs::{Blob, Keys, Msg, Stamped};
 use cmar_node::diag::{now_micros, pulse_payload, read_pulse, Pace, Pulse};
 use cmar_node::{Ctx, Graph, Input, Node, NodeError, NodeSpec, Role};
+use cmar_runtime::wire::{shared_payload, to_wire};
 use cmar_runtime::{run_node, Clock, RunOptions};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
@@ -20,12 +22,16 @@ pub struct TransportArgs {
     /// Messages per latency measurement.
     #[arg(long, default_value_t = 400)]
     pub messages: u64,
-    /// First TCP port to use (four consecutive ports are needed).
+    /// First TCP port to use (one per measurement, consecutive).
     #[arg(long, default_value_t = 17470)]
     pub port: u16,
+    /// Rounds of every measurement, interleaved; each path's samples are pooled over
+    /// the rounds, so a slow spell of the machine weighs on every path alike.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: u32,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Topology {
     PeerToPeer,
     Router,
@@ -34,6 +40,12 @@ enum Topology {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Path {
     Raw,
+    /// Raw zenoh, the payload handed from the callback to a thread of its own, as the
+    /// executor hands every sample to its node's thread: what that hop alone costs.
+    RawHop,
+    /// As `RawHop`, the payload encoded and decoded by cmar's codec as a node's are:
+    /// with the hop, all that the executor adds but its scheduling.
+    RawCodec,
     /// The executor on the bridge's simulated clock: tick markers are waited for.
     CmarSim,
     /// The executor on wall-clock ticks, as on hardware.
@@ -137,7 +149,46 @@ struct Run {
     samples: Samples,
 }
 
-fn run_raw(topo: Topology, port: u16, size: usize, count: u64, period: Duration) -> Result<Run> {
+impl Run {
+    /// Seconds from the first message received to the last.
+    fn span(&self) -> f64 {
+        match (self.samples.first, self.samples.last) {
+            (Some(a), Some(b)) => (b - a).as_secs_f64(),
+            _ => 0.0,
+        }
+    }
+}
+
+/// A path's runs over the rounds, pooled.
+#[derive(Default)]
+struct Pooled {
+    sent: u64,
+    received: u64,
+    bytes: u64,
+    span: f64,
+    latencies_us: Vec<u64>,
+}
+
+impl Pooled {
+    fn add(&mut self, run: &Run) {
+        self.sent += run.sent;
+        self.received += run.samples.received;
+        self.bytes += run.samples.bytes;
+        self.span += run.span();
+        self.latencies_us.extend(&run.samples.latencies_us);
+    }
+}
+
+fn run_raw(
+    topo: Topology,
+    port: u16,
+    size: usize,
+    count: u64,
+    period: Duration,
+    path: Path,
+) -> Result<Run> {
+    let hop = path != Path::Raw;
+    let codec = path == Path::RawCodec;
     let (pub_cfg, sub_cfg, router_cfg) = configs(topo, port)?;
     let _router = router_cfg
         .map(|c| zenoh::open(c).wait().map_err(|e| anyhow!("router: {e}")))
@@ -146,11 +197,41 @@ fn run_raw(topo: Topology, port: u16, size: usize, count: u64, period: Duration)
     let b = zenoh::open(sub_cfg).wait().map_err(|e| anyhow!("{e}"))?;
     let samples = Arc::new(Mutex::new(Samples::default()));
     let s2 = samples.clone();
-    let _sub = b
+    let record = move |payload: &zenoh::bytes::ZBytes, encoding: &str| {
+        let Ok(mut s) = s2.lock() else {
+            return;
+        };
+        if !codec {
+            s.record(&payload.to_bytes());
+        } else if let Ok(Stamped {
+            msg: Msg::Blob(b), ..
+        }) = cmar_msgs::decode_shared(encoding, &shared_payload(payload), None)
+        {
+            s.record(&b.bytes);
+        }
+    };
+    // What the executor's callback hands its node's thread: key, encoding and payload.
+    type Handed = (String, String, zenoh::bytes::ZBytes);
+    let (tx, rx) = std::sync::mpsc::channel::<Handed>();
+    let receiver = hop.then(|| {
+        let record = record.clone();
+        std::thread::spawn(move || {
+            while let Ok((_key, encoding, payload)) = rx.recv() {
+                record(&payload, &encoding);
+            }
+        })
+    });
+    let sub = b
         .declare_subscriber("bench/raw")
         .callback(move |sample| {
-            if let Ok(mut s) = s2.lock() {
-                s.record(&sample.payload().to_bytes());
+            if hop {
+                let _ = tx.send((
+                    sample.key_expr().as_str().to_string(),
+                    sample.encoding().to_string(),
+                    sample.payload().clone(),
+                ));
+            } else {
+                record(sample.payload(), "");
             }
         })
         .wait()
@@ -163,9 +244,27 @@ fn run_raw(topo: Topology, port: u16, size: usize, count: u64, period: Duration)
     std::thread::sleep(Duration::from_millis(300));
     for i in 0..count {
         let t = Instant::now();
+        let bytes = pulse_payload(i, size);
+        let (payload, encoding) = if codec {
+            let stamped = Stamped {
+                tick: i,
+                seq: i,
+                source: "pulse".into(),
+                msg: Msg::Blob(Blob {
+                    bytes: bytes.into(),
+                }),
+            };
+            let (encoding, payload) = to_wire(&stamped).map_err(|e| anyhow!("{e}"))?;
+            (payload, encoding)
+        } else {
+            (
+                zenoh::bytes::ZBytes::from(bytes),
+                zenoh::bytes::Encoding::from("application/octet-stream"),
+            )
+        };
         publisher
-            .put(pulse_payload(i, size))
-            .encoding("application/octet-stream")
+            .put(payload)
+            .encoding(encoding)
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         if let Some(rest) = period.checked_sub(t.elapsed()) {
@@ -174,6 +273,11 @@ fn run_raw(topo: Topology, port: u16, size: usize, count: u64, period: Duration)
     }
     wait_for(&samples, count);
     let samples = samples.lock().map_err(|_| anyhow!("poisoned"))?.clone();
+    // Undeclaring the subscriber drops the sender and ends the receiving thread.
+    drop(sub);
+    if let Some(h) = receiver {
+        let _ = h.join();
+    }
     Ok(Run {
         sent: count,
         samples,
@@ -253,70 +357,92 @@ struct Row {
     lost: u64,
 }
 
-fn row(label: String, run: &Run) -> Row {
-    let mut l = run.samples.latencies_us.clone();
+fn row(label: String, run: &Pooled) -> Row {
+    let mut l = run.latencies_us.clone();
     l.sort_unstable();
-    let span = match (run.samples.first, run.samples.last) {
-        (Some(a), Some(b)) => (b - a).as_secs_f64().max(1e-9),
-        _ => f64::NAN,
-    };
+    let span = run.span.max(1e-9);
     Row {
         label,
         p50: percentile(&l, 0.5),
         p99: percentile(&l, 0.99),
-        rate: run.samples.received as f64 / span,
-        mbps: run.samples.bytes as f64 / span / 1e6,
-        lost: run.sent.saturating_sub(run.samples.received),
+        rate: run.received as f64 / span,
+        mbps: run.bytes as f64 / span / 1e6,
+        lost: run.sent.saturating_sub(run.received),
     }
 }
 
 pub fn run(args: &TransportArgs) -> Result<()> {
-    let mut rows = Vec::new();
+    const PATHS: [Path; 5] = [
+        Path::Raw,
+        Path::RawHop,
+        Path::RawCodec,
+        Path::CmarWall,
+        Path::CmarSim,
+    ];
     let mut port = args.port;
-    let mut p50 = std::collections::BTreeMap::new();
-    for (size, count, period) in [
-        (64usize, args.messages, Duration::from_millis(2)),
-        (
-            1 << 20,
-            (args.messages / 8).max(20),
-            Duration::from_millis(33),
-        ),
-    ] {
-        for topo in [Topology::PeerToPeer, Topology::Router] {
-            for path in [Path::Raw, Path::CmarWall, Path::CmarSim] {
-                port += 1;
-                let r = match path {
-                    Path::Raw => run_raw(topo, port, size, count, period)?,
-                    Path::CmarWall => run_cmar(topo, port, size, count, period, Clock::WallClock)?,
-                    Path::CmarSim => run_cmar(topo, port, size, count, period, Clock::Simulated)?,
-                };
-                let label = format!(
-                    "{:>7} {:<12} {:<15}",
-                    if size == 64 { "64 B" } else { "1 MiB" },
-                    match topo {
-                        Topology::PeerToPeer => "peer-to-peer",
-                        Topology::Router => "router",
-                    },
-                    match path {
-                        Path::Raw => "raw zenoh",
-                        Path::CmarWall => "cmar wall-clock",
-                        Path::CmarSim => "cmar sim-clock",
-                    }
-                );
-                let rw = row(label, &r);
-                p50.insert((size, topo == Topology::Router, path), rw.p50);
-                rows.push(rw);
+    let mut pooled: BTreeMap<(usize, Topology, Path), Pooled> = BTreeMap::new();
+    for _ in 0..args.rounds.max(1) {
+        for (size, count, period) in [
+            (64usize, args.messages, Duration::from_millis(2)),
+            (
+                1 << 20,
+                (args.messages / 8).max(20),
+                Duration::from_millis(33),
+            ),
+        ] {
+            for topo in [Topology::PeerToPeer, Topology::Router] {
+                for path in PATHS {
+                    port += 1;
+                    let r = match path {
+                        Path::Raw | Path::RawHop | Path::RawCodec => {
+                            run_raw(topo, port, size, count, period, path)?
+                        }
+                        Path::CmarWall => {
+                            run_cmar(topo, port, size, count, period, Clock::WallClock)?
+                        }
+                        Path::CmarSim => {
+                            run_cmar(topo, port, size, count, period, Clock::Simulated)?
+                        }
+                    };
+                    pooled.entry((size, topo, path)).or_default().add(&r);
+                }
             }
         }
     }
+    let mut rows = Vec::new();
+    let mut p50 = BTreeMap::new();
+    for (&(size, topo, path), run) in &pooled {
+        let label = format!(
+            "{:>7} {:<12} {:<17}",
+            if size == 64 { "64 B" } else { "1 MiB" },
+            match topo {
+                Topology::PeerToPeer => "peer-to-peer",
+                Topology::Router => "router",
+            },
+            match path {
+                Path::Raw => "raw zenoh",
+                Path::RawHop => "raw + thread hop",
+                Path::RawCodec => "raw + hop + codec",
+                Path::CmarWall => "cmar wall-clock",
+                Path::CmarSim => "cmar sim-clock",
+            }
+        );
+        let rw = row(label, run);
+        p50.insert((size, topo == Topology::Router, path), rw.p50);
+        rows.push(rw);
+    }
+    println!(
+        "{} rounds, interleaved; each row pools its path's samples over them",
+        args.rounds.max(1)
+    );
     println!("one-way latency, paced streams (64 B at 500 Hz, 1 MiB at 30 Hz)");
     println!(
-        "{:<37} {:>10} {:>10} {:>10} {:>9} {:>6}",
+        "{:<39} {:>10} {:>10} {:>10} {:>9} {:>6}",
         "payload path", "p50 µs", "p99 µs", "msg/s", "MB/s", "lost"
     );
     for r in &rows {
         println!(
-            "{:<37} {:>10.0} {:>10.0} {:>10.0} {:>9.1} {:>6}",
+            "{:<39} {:>10.0} {:>10.0} {:>10.0} {:>9.1} {:>6}",
             r.label, r.p50, r.p99, r.rate, r.mbps, r.lost
         );
     }
@@ -326,12 +452,17 @@ pub fn run(args: &TransportArgs) -> Result<()> {
             let raw = p50[&(size, router, Path::Raw)];
             let wall = p50[&(size, router, Path::CmarWall)];
             let sim = p50[&(size, router, Path::CmarSim)];
+            let hop = p50[&(size, router, Path::RawHop)];
+            let codec = p50[&(size, router, Path::RawCodec)];
+            let pct = |x: f64| 100.0 * (x - raw) / raw;
             println!(
-                "p50 overhead over raw zenoh, {} {}: wall-clock {:+.1} %, sim-clock {:+.1} %",
+                "p50 overhead over raw zenoh, {} {}: wall-clock {:+.1} %, sim-clock {:+.1} %; a thread hop alone {:+.1} %, with the codec {:+.1} %",
                 if size == 64 { "64 B" } else { "1 MiB" },
                 if router { "router" } else { "peer-to-peer" },
-                100.0 * (wall - raw) / raw,
-                100.0 * (sim - raw) / raw
+                pct(wall),
+                pct(sim),
+                pct(hop),
+                pct(codec)
             );
         }
     }

@@ -228,8 +228,21 @@ impl Cursor<'_> {
             self.advance(bytes);
             return Ok(out);
         }
-        let mut out = vec![0u8; bytes];
-        std::io::Read::read_exact(self, &mut out).map_err(|e| self.err(e.to_string()))?;
+        // Joined segment by segment into a buffer that is never zeroed first: a pass
+        // over a megabyte is a tenth of a frame's latency.
+        let mut out = Vec::with_capacity(bytes);
+        while out.len() < bytes {
+            self.skip_exhausted();
+            let Some(s) = self.segments.get(self.seg) else {
+                return Err(self.err(format!(
+                    "payload ends inside a buffer at byte {}",
+                    self.at()
+                )));
+            };
+            let n = (bytes - out.len()).min(s.len() - self.off);
+            out.extend_from_slice(&s[self.off..self.off + n]);
+            self.advance(n);
+        }
         Ok(out.into())
     }
 
