@@ -157,4 +157,15 @@ fn a_malformed_config_is_refused_with_the_field_named() {
         err.contains("router.json5") && err.contains("endpoints"),
         "{err}"
     );
+
+    // Plain TCP beyond loopback: refused without certificates unless --insecure.
+    let out = cmar()
+        .args(["router", "--endpoint", "tcp/0.0.0.0:7447"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--certs") && err.contains("--insecure"),
+        "{err}"
+    );
 }

@@ -253,7 +253,7 @@ pub fn robot_helpers(
     )
 }
 
-/// A CA and the robot's and laptop's certificates in `dir/certs` (`cmar certs`), the
+/// A CA and the robot's, laptop's and gateway's certificates in `dir/certs` (`cmar certs`), the
 /// robot's valid for `robot_host` too when given.
 pub fn issue_certs(dir: &Path, robot_host: Option<&str>) -> PathBuf {
     let certs = dir.join("certs");
@@ -266,6 +266,7 @@ pub fn issue_certs(dir: &Path, robot_host: Option<&str>) -> PathBuf {
         vec!["certs", "init", "--dir", &certs_s],
         robot,
         vec!["certs", "issue", "laptop", "--dir", &certs_s],
+        vec!["certs", "issue", "gateway", "--dir", &certs_s],
     ] {
         let o = cmar_output(&args);
         assert!(o.status.success(), "{}", output_text(&o));

@@ -6,10 +6,10 @@
 //! and the task; SIGINT stops both roles cleanly. A file without certificates is
 //! refused unless `--insecure`.
 //!
-//! The second test also kills the laptop mid-search (SIGKILL, as a crash) and starts it
-//! again: its planner takes back its objects, map and task from the robot's memory store
-//! and the same search ends found. `cmar memory show` lists what the store keeps, from
-//! the running deployment and offline, and `cmar memory clear` discards it.
+//! `cmar memory show` lists what the robot's memory store keeps, from the running
+//! deployment and offline, and `cmar memory clear` discards it. The laptop's crash and
+//! restart, which takes that memory back, is tested across a real link in
+//! `tests/link_faults.rs`.
 //!
 //! Without `roscore` or the venv's Python this prints why and passes, except under
 //! `CI=true`, where both must be there (`scripts/setup.sh` installs them).
@@ -28,17 +28,6 @@ use common::{
 
 #[test]
 fn a_robot_and_a_laptop_from_one_file_find_the_remote_over_tls() {
-    deployment(false);
-}
-
-#[test]
-fn a_laptop_killed_mid_search_takes_its_memory_back_and_the_search_ends_found() {
-    deployment(true);
-}
-
-/// The deployment end to end; with `crash`, the laptop is killed after the first
-/// decision and started again.
-fn deployment(crash: bool) {
     let Some(python) = common::ros_and_venv_python() else {
         return;
     };
@@ -73,7 +62,7 @@ fn deployment(crash: bool) {
         text(&o)
     );
 
-    let names = ["robot", "sim-ros", "detector", "laptop", "task", "laptop2"];
+    let names = ["robot", "sim-ros", "detector", "laptop", "task"];
     let mut robot = Proc::spawn(
         {
             let mut c = cmar();
@@ -104,8 +93,8 @@ fn deployment(crash: bool) {
         let log = File::create(dir.join("task.log")).unwrap();
         Proc::adopt(c.stderr(log).spawn().expect("cmar task runs"))
     };
-    // Mid-search, once the first decision after the look-around is out (and saved): the
-    // operator's status, then (with `crash`) the laptop's crash.
+    // Mid-search, once the first decision after the look-around is out: the operator's
+    // status.
     let decided = |dir: &Path| {
         std::fs::read_to_string(dir.join("task.log"))
             .unwrap_or_default()
@@ -129,23 +118,8 @@ fn deployment(crash: bool) {
         logs(&dir, &names)
     );
     eprintln!("{}", out.trim());
-    if crash {
-        laptop = crash_and_restart(laptop, &mut task, &file_s, &dir);
-    }
     let out = common::task_ends_found(&mut task, &dir, &names);
     eprintln!("{}", out.trim());
-    if crash {
-        let restarted = std::fs::read_to_string(dir.join("laptop2.log")).unwrap();
-        let restored = restarted
-            .lines()
-            .find(|l| l.contains("memory restored"))
-            .unwrap_or_else(|| panic!("the new planner restored nothing\n{restarted}"));
-        assert!(
-            restored.contains("objects") && restored.contains("Running"),
-            "{restored}"
-        );
-        eprintln!("{restored}");
-    }
 
     let o = run(&["memory", "show", "--config", &file_s]);
     let out = String::from_utf8_lossy(&o.stdout);
@@ -184,29 +158,4 @@ fn deployment(crash: bool) {
         text(&o)
     );
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Kills the laptop (SIGKILL, as a crash), starts a new one and returns it, printing how
-/// long an operator's `cmar status` takes to hear the task again.
-fn crash_and_restart(mut laptop: Proc, task: &mut Proc, file_s: &str, dir: &Path) -> Proc {
-    laptop.kill();
-    let laptop = Proc::spawn(
-        {
-            let mut c = cmar();
-            c.args(["deploy", "laptop", "--config", file_s]);
-            c
-        },
-        "laptop2",
-        dir,
-    );
-    let killed = std::time::Instant::now();
-    let mut heard = None;
-    while heard.is_none() && task.is_running() {
-        let o = run(&["status", "--config", file_s, "--wait", "1"]);
-        if String::from_utf8_lossy(&o.stdout).contains("task: running") {
-            heard = Some(killed.elapsed());
-        }
-    }
-    eprintln!("after the laptop's crash, cmar status heard the task again after {heard:?}");
-    laptop
 }

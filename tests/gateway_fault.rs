@@ -1,30 +1,32 @@
-//! The LLM gateway killed mid-search (fault d). The deployment of `tests/deploy_roles.rs`
-//! (robot and laptop over TLS with access control, the ROS emulator and the example
-//! detector), with the laptop's planner on `commonsense.backend = "gateway"` and the
-//! gateway as its own process (`cmar peer llm-gateway`, identity `gateway`) in front of a
-//! stand-in chat-completions server: it ranks the options it is offered in the order
+//! The LLM gateway killed mid-search (fault d), across a real link. The deployment of
+//! `tests/link_faults.rs` (the robot here, the laptop in a network namespace behind a
+//! veth pair, TLS with access control, the ROS emulator and the example detector), with
+//! the laptop's planner on `commonsense.backend = "gateway"` and the gateway as its own
+//! process on the robot's side (`cmar peer llm-gateway`, identity `gateway`), in front of
+//! a stand-in chat-completions server: it ranks the options it is offered in the order
 //! offered, and answers any other question with a 503, so those fall back from the start.
-//! Once the gateway has answered, it is killed (SIGKILL); the planner's embedded
-//! fallback must answer from then on, the search must end found, and the operator's
-//! `cmar task` must say the fallback answered.
+//! Every question crosses the link to the gateway and back. Once the gateway has
+//! answered, it is killed (SIGKILL); the planner's embedded fallback must answer from
+//! then on, the search must end found, and the operator's `cmar task` must say the
+//! fallback answered.
 //!
-//! Without `roscore` or the venv's Python this prints why and passes, except under
-//! `CI=true`, where both must be there.
+//! Needs root (ip netns), roscore and the venv; without them it prints why and passes,
+//! except under `CI=true`, where all must be there.
 
 mod common;
 #[path = "../plugins/commonsense/tests/common/mod.rs"]
 mod fake_llm;
+mod netns;
 
-use std::fs::File;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cmar_fetch_ros1::rosmaster::RosCore;
 use cmar_msgs::{Keys, Msg, TaskStatus};
 use cmar_runtime::Observer;
-use common::{cmar_cmd as cmar, cmar_output as run, log_tails as logs, Background as Proc};
+use common::{cmar_cmd as cmar, Background as Proc};
 use fake_llm::{last_user_message, FakeLlm, Reply};
+use netns::deployment::{veth_or_skip, Deployment, Setup};
 
 /// The option ids of a ranking prompt (its `- <id>: ...` lines; an id may hold a colon,
 /// as `area:0` does), None for any other.
@@ -69,11 +71,10 @@ fn gateway_params(base_url: &str) -> String {
 }
 
 #[test]
-fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
-    let Some(python) = common::ros_and_venv_python() else {
+fn the_llm_gateway_killed_across_the_link_leaves_the_embedded_fallback_answering() {
+    let Some((_serial, link)) = veth_or_skip() else {
         return;
     };
-    let _serial = common::serial();
     let ranked = Arc::new(AtomicUsize::new(0));
     let counter = ranked.clone();
     let llm = FakeLlm::start(Arc::new(move |_, request| {
@@ -88,64 +89,33 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
             None => Reply::Status(503, None),
         }
     }));
-
-    let dir = std::env::temp_dir().join(format!("cmar-gateway-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let certs = common::issue_certs(&dir, None);
-    let certs_s = certs.display().to_string();
-    let o = run(&["certs", "issue", "gateway", "--dir", &certs_s]);
-    assert!(o.status.success(), "{}", common::output_text(&o));
-    let params = dir.join("cmar.toml");
+    let params = std::env::temp_dir().join(format!("cmar-gateway-{}.toml", std::process::id()));
     std::fs::write(&params, gateway_params(&llm.base_url)).unwrap();
     let params_s = params.display().to_string();
-    let core = RosCore::start().expect("roscore");
-    let endpoint = format!("tls/localhost:{}", common::free_port());
-    let file = dir.join("deploy.toml");
-    std::fs::write(
-        &file,
-        common::deploy_toml(
-            &certs_s,
-            &endpoint,
-            core.uri(),
-            &dir.join("memory.redb"),
-            &format!("params = \"{params_s}\"\n"),
-            "",
-        ),
-    )
-    .unwrap();
-    let file_s = file.display().to_string();
-    let names = ["robot", "gateway", "sim-ros", "detector", "laptop", "task"];
-
-    let deploy = |role: &str| {
-        let mut c = cmar();
-        c.args(["deploy", role, "--config", &file_s]);
-        Proc::spawn(c, if role == "robot" { "robot" } else { "laptop" }, &dir)
-    };
-    let mut robot = deploy("robot");
-    common::router_listening(&endpoint, &dir, &names);
-    let mut gateway = {
-        let mut c = cmar();
-        c.args(["peer", "llm-gateway", "--params", &params_s])
-            .args(["--certs", &certs_s, "--identity", "gateway"])
-            .args(["--endpoint", &endpoint]);
-        Proc::spawn(c, "gateway", &dir)
-    };
-    let _helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
-    let mut laptop = deploy("laptop");
-    let mut task = {
-        let mut c = cmar();
-        c.args(["task", "remote", "--config", &file_s, "--timeout", "300"])
-            .stdout(File::create(dir.join("task.out")).unwrap());
-        let log = File::create(dir.join("task.log")).unwrap();
-        Proc::adopt(c.stderr(log).spawn().expect("cmar task runs"))
-    };
+    let gateway_params_s = params_s.clone();
+    let mut run = Deployment::start_with(
+        link.ns(),
+        link.robot_ip(),
+        "gateway",
+        Setup {
+            top: format!("params = \"{params_s}\"\n"),
+            before_laptop: Some(Box::new(move |certs, endpoint, dir| {
+                let mut c = cmar();
+                c.args(["peer", "llm-gateway", "--params", &gateway_params_s])
+                    .arg("--certs")
+                    .arg(certs)
+                    .args(["--identity", "gateway", "--endpoint", endpoint]);
+                Proc::spawn(c, "gateway", dir)
+            })),
+            ..Setup::default()
+        },
+    );
 
     // Once the planner has used an answer of the gateway's LLM (a question it asked that
     // the fallback did not answer), the gateway dies.
     let keys = Keys::new("fetch").unwrap();
     let watcher = Observer::open(
-        cmar_harness::secure::client(&certs, "laptop", &endpoint).expect("watcher config"),
+        cmar_harness::secure::client(&run.certs, "laptop", &run.endpoint).expect("watcher"),
         keys.clone(),
         "watcher",
     )
@@ -165,14 +135,14 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
     let before = before.unwrap_or_else(|| {
         panic!(
             "the planner never used an answer of the gateway\n{}",
-            logs(&dir, &names)
+            run.logs()
         )
     });
-    gateway.kill();
+    run.extra.as_mut().expect("the gateway").kill();
     let killed = Instant::now();
     let (answered, asked) = (ranked.load(Ordering::SeqCst), llm.count());
-    let out = common::task_ends_found(&mut task, &dir, &names);
-    let planner = std::fs::read_to_string(dir.join("laptop.log")).unwrap_or_default();
+    let out = run.wait_found(Duration::from_secs(320));
+    let planner = std::fs::read_to_string(run.dir.join("laptop.log")).unwrap_or_default();
     let absent = planner
         .lines()
         .filter(|l| l.contains("falls back to embedded") && l.contains("absent"))
@@ -189,7 +159,7 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
         out.contains("answered by the embedded fallback"),
         "`cmar task` does not say the fallback answered: {out}"
     );
-    let told = std::fs::read_to_string(dir.join("task.log")).unwrap_or_default();
+    let told = std::fs::read_to_string(run.dir.join("task.log")).unwrap_or_default();
     assert!(
         told.contains("the embedded fallback has answered"),
         "{told}"
@@ -203,13 +173,11 @@ fn the_llm_gateway_killed_mid_search_leaves_the_embedded_fallback_answering() {
         "gateway killed after {answered} rankings ({asked} questions to its LLM; the planner \
          had asked {} and the fallback answered {}); then {absent} questions fell back for \
          its absence and {late} for want of a reply; the search ended {:.0} s after the \
-         kill: {}",
+         kill",
         before.reasoner_calls,
         before.fallbacks,
         killed.elapsed().as_secs_f64(),
-        out.trim()
     );
-    assert!(laptop.interrupt(), "{}", logs(&dir, &names));
-    assert!(robot.interrupt(), "{}", logs(&dir, &names));
-    let _ = std::fs::remove_dir_all(&dir);
+    run.stop();
+    let _ = std::fs::remove_file(&params);
 }

@@ -1,8 +1,7 @@
-//! Faults across a real link between the robot and a laptop (issue faults a and b). Each
-//! test makes a network namespace for the laptop: the robot's side (`cmar deploy robot`,
-//! the ROS emulator on a real roscore, the example detector) runs here, its router on the
-//! link's address; `cmar deploy laptop` runs inside the namespace, so its only way to the
-//! robot is that link.
+//! Faults across a real link between the robot and a laptop (the issue's faults a, b, c
+//! and e). Each test makes a network namespace for the laptop: the robot's side runs
+//! here and `cmar deploy laptop` inside the namespace, so its only way to the robot is
+//! that link (`netns::deployment`).
 //!
 //! - A cut: a veth pair whose laptop end goes down for 2 s while the base moves, several
 //!   times in one search (`CMAR_LINK_CUTS`, default 3). The robot must brake by itself
@@ -13,6 +12,12 @@
 //!   the search must end found.
 //! - Latency and loss: two TUN devices joined by the test's own forwarder, 100 ms each
 //!   way and 2 % of the packets dropped each way; the search must end found.
+//! - The robot's router killed and started again: every peer must re-join it.
+//! - The laptop killed (SIGKILL) and started again in its namespace: its planner takes
+//!   back its objects, map and task from the robot's memory store across the link, and
+//!   the same search ends found.
+//!
+//! The LLM gateway killed (fault d) is `tests/gateway_fault.rs`, on the same deployment.
 //!
 //! Needs root (ip netns, /dev/net/tun), roscore and the venv; without them it prints why
 //! and passes, except under `CI=true`, where all must be there.
@@ -20,158 +25,14 @@
 mod common;
 mod netns;
 
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cmar_fetch_ros1::rosmaster::RosCore;
 use cmar_msgs::{Keys, Msg};
 use cmar_runtime::Observer;
-use common::{cmar_cmd, log_tails, Background};
+use netns::deployment::{can_run, skip_without_namespace, veth_or_skip, Deployment, NAMES};
 
 /// The narrow link's rate each way, kbit/s (`CMAR_LINK_KBIT` to try another).
 const NARROW_KBIT: u32 = 500;
-
-const NAMES: [&str; 7] = [
-    "router", "router2", "robot", "sim-ros", "detector", "laptop", "task",
-];
-
-/// A running deployment across a link: the robot here, the laptop in `ns`, a search for
-/// the remote asked from the robot's side (so a cut does not cut the operator off).
-struct Deployment {
-    dir: PathBuf,
-    file: String,
-    /// `cmar deploy router`, when the router runs on its own.
-    router: Option<Background>,
-    robot: Background,
-    _helpers: (Background, Background),
-    laptop: Background,
-    task: Background,
-    _core: RosCore,
-    certs: PathBuf,
-    endpoint: String,
-}
-
-impl Deployment {
-    fn start(ns: &str, robot_ip: &str, name: &str, separate_router: bool) -> Self {
-        let python = common::ros_and_venv_python().expect("checked by the caller");
-        let dir = std::env::temp_dir().join(format!("cmar-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let certs = common::issue_certs(&dir, Some(robot_ip));
-        let certs_s = certs.display().to_string();
-        let core = RosCore::start().expect("roscore");
-        let endpoint = format!("tls/{robot_ip}:{}", common::free_port());
-        let file = dir.join("deploy.toml");
-        std::fs::write(
-            &file,
-            common::deploy_toml(
-                &certs_s,
-                &endpoint,
-                core.uri(),
-                &dir.join("memory.redb"),
-                "",
-                &format!("separate_router = {separate_router}\n"),
-            ),
-        )
-        .unwrap();
-        let file_s = file.display().to_string();
-        let router = separate_router.then(|| Self::router(&file_s, &dir, "router"));
-        let mut c = cmar_cmd();
-        c.args(["deploy", "robot", "--config", &file_s]);
-        let robot = Background::spawn(c, "robot", &dir);
-        common::router_listening(&endpoint, &dir, &NAMES);
-        let helpers = common::robot_helpers(&python, core.uri(), &endpoint, &certs_s, &dir);
-        let mut c = Command::new("ip");
-        c.current_dir(common::repo())
-            .stdin(Stdio::null())
-            .args(["netns", "exec", ns, env!("CARGO_BIN_EXE_cmar")])
-            .args(["deploy", "laptop", "--config", &file_s]);
-        let laptop = Background::spawn(c, "laptop", &dir);
-        let mut c = cmar_cmd();
-        c.args(["task", "remote", "--config", &file_s]).args([
-            "--endpoint",
-            &endpoint,
-            "--timeout",
-            "300",
-        ]);
-        c.stdout(std::fs::File::create(dir.join("task.out")).unwrap());
-        let log = std::fs::File::create(dir.join("task.log")).unwrap();
-        let task = Background::adopt(c.stdin(Stdio::null()).stderr(log).spawn().unwrap());
-        Self {
-            dir,
-            file: file_s,
-            router,
-            robot,
-            _helpers: helpers,
-            laptop,
-            task,
-            _core: core,
-            certs,
-            endpoint,
-        }
-    }
-
-    fn router(file: &str, dir: &std::path::Path, log: &'static str) -> Background {
-        let mut c = cmar_cmd();
-        c.args(["deploy", "router", "--config", file]);
-        Background::spawn(c, log, dir)
-    }
-
-    /// Waits for the planner's first decision of the search.
-    fn first_decision(&self) {
-        let decided = || {
-            std::fs::read_to_string(self.dir.join("task.log"))
-                .unwrap_or_default()
-                .lines()
-                .any(|l| l.starts_with("  1: "))
-        };
-        assert!(
-            common::eventually(Duration::from_secs(120), decided),
-            "no first decision\n{}",
-            self.logs()
-        );
-    }
-
-    /// Whether `cmar status` sees all five nodes and the task running.
-    fn all_back(&self) -> bool {
-        let o = common::cmar_output(&[
-            "status",
-            "--config",
-            &self.file,
-            "--endpoint",
-            &self.endpoint,
-        ]);
-        let out = String::from_utf8_lossy(&o.stdout);
-        o.status.success() && out.contains("nodes: 5/5 alive") && out.contains("task: running")
-    }
-
-    fn logs(&self) -> String {
-        log_tails(&self.dir, &NAMES)
-    }
-
-    /// Waits for the search to end; panics unless it ended found. Then stops both roles.
-    fn ends_found(mut self, limit: Duration) -> String {
-        let status = self.task.wait_for(limit);
-        assert!(
-            status == Some(true),
-            "the search did not end found ({status:?})\n{}",
-            self.logs()
-        );
-        let out = std::fs::read_to_string(self.dir.join("task.log")).unwrap_or_default();
-        assert!(out.contains("cmar: find `remote`"), "{out}");
-        let robot_log = std::fs::read_to_string(self.dir.join("robot.log")).unwrap_or_default();
-        assert!(self.laptop.interrupt(), "{}", self.logs());
-        assert!(self.robot.interrupt(), "{}", self.logs());
-        if let Some(mut router) = self.router.take() {
-            assert!(router.interrupt(), "{}", self.logs());
-        }
-        let end = std::fs::read_to_string(self.dir.join("task.out")).unwrap_or_default();
-        eprintln!("{}", end.trim());
-        let _ = std::fs::remove_dir_all(&self.dir);
-        robot_log
-    }
-}
 
 /// The variable `name` parsed, else `default`.
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -179,20 +40,6 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(default)
-}
-
-/// roscore and the venv; false (printing why) when they are missing outside CI.
-fn can_run() -> bool {
-    common::ros_and_venv_python().is_some()
-}
-
-fn skip_without_namespace() {
-    let ci = std::env::var("CI").as_deref() == Ok("true");
-    assert!(
-        !ci,
-        "CI=true but no network namespace could be made (run as root)"
-    );
-    eprintln!("SKIPPED: cannot make a network namespace (needs root, iproute2, /dev/net/tun)");
 }
 
 /// How hard the base is commanded: linear plus angular magnitude.
@@ -219,12 +66,8 @@ fn braking(samples: &[(Duration, f64)]) -> Option<(Duration, Duration)> {
 
 #[test]
 fn a_cut_laptop_link_stops_the_base_every_time_and_the_search_ends_found() {
-    if !can_run() {
+    let Some((_serial, link)) = veth_or_skip() else {
         return;
-    }
-    let _serial = common::serial();
-    let Some(link) = netns::Veth::make() else {
-        return skip_without_namespace();
     };
     let cuts: usize = env_or("CMAR_LINK_CUTS", 3);
     let run = Deployment::start(link.ns(), link.robot_ip(), "cut", false);
@@ -327,12 +170,8 @@ fn a_search_over_100_ms_each_way_and_2_percent_loss_ends_found() {
 
 #[test]
 fn a_search_over_a_narrow_link_ends_found() {
-    if !can_run() {
+    let Some((_serial, link)) = veth_or_skip() else {
         return;
-    }
-    let _serial = common::serial();
-    let Some(link) = netns::Veth::make() else {
-        return skip_without_namespace();
     };
     let kbit: u32 = env_or("CMAR_LINK_KBIT", NARROW_KBIT);
     assert!(link.shape(kbit), "shaping the link with tc tbf");
@@ -354,12 +193,8 @@ fn a_search_over_a_narrow_link_ends_found() {
 
 #[test]
 fn a_router_killed_and_restarted_is_rejoined_by_every_peer_and_the_search_ends_found() {
-    if !can_run() {
+    let Some((_serial, link)) = veth_or_skip() else {
         return;
-    }
-    let _serial = common::serial();
-    let Some(link) = netns::Veth::make() else {
-        return skip_without_namespace();
     };
     let mut run = Deployment::start(link.ns(), link.robot_ip(), "router", true);
     run.first_decision();
@@ -380,6 +215,39 @@ fn a_router_killed_and_restarted_is_rejoined_by_every_peer_and_the_search_ends_f
          {:.1} s after that",
         back.duration_since(killed).as_secs_f64(),
         back.elapsed().as_secs_f64()
+    );
+    run.ends_found(Duration::from_secs(300));
+}
+
+#[test]
+fn a_laptop_crashed_across_the_link_takes_its_memory_back_and_the_search_ends_found() {
+    let Some((_serial, link)) = veth_or_skip() else {
+        return;
+    };
+    let mut run = Deployment::start(link.ns(), link.robot_ip(), "crash", false);
+    run.first_decision();
+    run.crash_laptop();
+    let crashed = Instant::now();
+    assert!(
+        common::eventually(Duration::from_secs(60), || run.all_back()),
+        "the restarted laptop was not heard again\n{}",
+        run.logs()
+    );
+    let heard = crashed.elapsed();
+    let restarted = std::fs::read_to_string(run.dir.join("laptop2.log")).unwrap_or_default();
+    let restored = restarted
+        .lines()
+        .find(|l| l.contains("memory restored"))
+        .unwrap_or_else(|| panic!("the new planner restored nothing\n{}", run.logs()))
+        .to_string();
+    assert!(
+        restored.contains("objects") && restored.contains("Running"),
+        "{restored}"
+    );
+    eprintln!(
+        "laptop killed and started again across the link: all five nodes and the task heard \
+         {:.1} s after the kill; {restored}",
+        heard.as_secs_f64()
     );
     run.ends_found(Duration::from_secs(300));
 }

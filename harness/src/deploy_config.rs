@@ -162,6 +162,9 @@ impl DeployConfig {
             endpoint: Some(endpoint.to_string()),
             certs: self.certs.clone(),
             identity: identity.to_string(),
+            // A file without certificates got here through `check_security`, which
+            // refused it unless --insecure.
+            insecure: self.certs.is_none(),
         }
     }
 

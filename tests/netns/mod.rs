@@ -11,6 +11,8 @@
 
 #![allow(dead_code)]
 
+pub mod deployment;
+
 use std::fs::File;
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd};
