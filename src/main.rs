@@ -88,6 +88,10 @@ enum Command {
     #[command(subcommand)]
     #[command(after_help = "Example: cmar certs issue laptop --dir certs")]
     Certs(cmar_harness::certs::CertsCommand),
+    /// The contract document, docs/CONTRACT.md, from the code: every key, who publishes
+    /// and subscribes, and every schema's fields; --check fails when it is stale.
+    #[command(after_help = "Example: cmar contract --check")]
+    Contract(cmar_harness::contract::ContractArgs),
     /// Benchmarks.
     #[command(subcommand)]
     #[command(after_help = "Example: cmar bench ios --houses train --episodes 5")]
@@ -177,6 +181,7 @@ fn main() -> ExitCode {
         Command::Episodes(cmd) => scene_cmd::run_episodes(&cmd),
         Command::Eval(cmd) => eval_cmd::run(&cmd),
         Command::Certs(cmd) => cmar_harness::certs::run(&cmd),
+        Command::Contract(args) => cmar_harness::contract::run(&args),
         Command::Bench(BenchCommand::Transport(args)) => bench_transport::run(&args),
         Command::Bench(BenchCommand::Ios(args)) => bench::run(cmar_sim::Task::Ios, &args),
         Command::Bench(BenchCommand::Nts(args)) => bench::run(cmar_sim::Task::Nts, &args),

@@ -8,6 +8,7 @@
 //! The layers depend one way: `net` ← `llm_gateway` ← `graphs` ← `episode` ← `pybullet`.
 
 pub mod certs;
+pub mod contract;
 pub mod deploy_config;
 pub mod episode;
 pub mod graphs;
