@@ -1,8 +1,9 @@
-//! Golden bytes shared with the Python bridge: every message the bridge publishes or
-//! reads, encoded by the Rust codec (bincode and JSON) and compared with the files under
-//! `tests/golden/`. The Python tests (`sim_bridge/pybullet/tests/test_golden.py`) build the
-//! same values by hand and compare with the same files, so the two sides agree byte for
-//! byte. `CMAR_BLESS=1 cargo test --test golden_bytes` rewrites the files.
+//! Golden bytes shared with Python: every message the pybullet bridge publishes or
+//! reads, and the codec's sample of every schema (`sample_*`), encoded by the Rust codec
+//! (bincode and JSON) and compared with the files under `tests/golden/`. The bridge's
+//! tests (`sim_bridge/pybullet/tests/test_golden.py`) build their values by hand, and the
+//! `cmar` package's (`python/tests/test_wire.py`) decode and re-encode every file, so the
+//! sides agree byte for byte. `CMAR_BLESS=1 cargo test --test golden_bytes` rewrites the files.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -275,6 +276,27 @@ fn golden() -> Vec<(&'static str, Stamped)> {
     ]
 }
 
+/// The golden messages, and the codec's sample of every schema (`sample_<schema>`), so
+/// that the Python package's registry-driven codec is held to every schema.
+fn golden_and_samples() -> Vec<(String, Stamped)> {
+    let mut all: Vec<(String, Stamped)> = golden()
+        .into_iter()
+        .map(|(n, s)| (n.to_string(), s))
+        .collect();
+    for schema in Schema::ALL {
+        let name = schema.name().trim_start_matches("cmar.");
+        let mut snake = String::from("sample");
+        for c in name.chars() {
+            if c.is_uppercase() {
+                snake.push('_');
+            }
+            snake.push(c.to_ascii_lowercase());
+        }
+        all.push((snake, cmar_msgs::samples::stamped(schema)));
+    }
+    all
+}
+
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
 }
@@ -283,7 +305,7 @@ fn dir() -> PathBuf {
 fn rust_encodings_match_the_golden_files_and_decode_back() {
     let bless = std::env::var_os("CMAR_BLESS").is_some();
     let mut mismatches = Vec::new();
-    for (name, msg) in golden() {
+    for (name, msg) in golden_and_samples() {
         for (format, ext) in [(Format::Bincode, "bin"), (Format::Json, "json")] {
             let (enc, bytes) = encode(&msg, format).expect("golden messages encode");
             let back = decode(&enc.to_string(), &bytes, Some(msg.msg.schema()))

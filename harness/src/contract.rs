@@ -5,7 +5,8 @@
 //! two bridges); the tick, liveliness, memory and LLM keys; and every schema's fields in
 //! their wire order, as serde lays them out (`serde-reflection`, traced from the codec's
 //! sample message of each schema). The same registry goes to
-//! `docs/contract-registry.json` for other languages' codec generators.
+//! `python/cmar/contract_registry.json`, from which the Python package's codec reads and
+//! writes every schema (and any other language's generator can).
 //! `cmar contract --check` fails when a committed file is not what the code says.
 
 use std::collections::BTreeMap;
@@ -26,7 +27,7 @@ pub struct ContractArgs {
     pub out: PathBuf,
     /// Where the schema registry goes: every type's serde layout as JSON
     /// (`serde-reflection`'s format), for generators of other languages' codecs.
-    #[arg(long, default_value = "docs/contract-registry.json")]
+    #[arg(long, default_value = "python/cmar/contract_registry.json")]
     pub registry: PathBuf,
     /// Algorithm parameters (TOML): the graph the specs come from.
     #[arg(long, default_value = "config/cmar.toml")]
@@ -528,10 +529,11 @@ mod tests {
             render(&params).unwrap() == committed,
             "docs/CONTRACT.md is stale: run `cmar contract` and commit it"
         );
-        let committed = std::fs::read_to_string(repo.join("docs/contract-registry.json")).unwrap();
+        let committed =
+            std::fs::read_to_string(repo.join("python/cmar/contract_registry.json")).unwrap();
         assert!(
             registry_json().unwrap() == committed,
-            "docs/contract-registry.json is stale: run `cmar contract` and commit it"
+            "python/cmar/contract_registry.json is stale: run `cmar contract` and commit it"
         );
     }
 }

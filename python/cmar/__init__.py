@@ -1,0 +1,10 @@
+"""cmar for Python: the wire contract of the cmar robot runtime.
+
+``cmar.wire.contract()`` reads and writes every message of the contract, in bincode
+and JSON, from the schema registry generated from the Rust types (``cmar contract``);
+``docs/CONTRACT.md`` in the repository says which key carries which schema.
+"""
+
+from cmar.wire import Contract, Stamped, WireError, contract
+
+__all__ = ["Contract", "Stamped", "WireError", "contract"]

@@ -1,0 +1,399 @@
+"""The cmar wire format, driven by the contract's schema registry.
+
+Nothing here is written per schema: ``contract_registry.json`` (generated from the Rust
+types by ``cmar contract``) says how every message body is laid out, and this module
+reads and writes any of them from that description, in bincode (little-endian,
+fixed-width integers) and in JSON.
+
+A decoded body is plain Python data shaped as serde's JSON is: a struct is a ``dict``
+of its fields in wire order, a sequence a ``list``, an option ``None`` or the value, a
+fixed-size array a ``list``, ``bytes`` fields are ``bytes``, a unit enum variant is its
+name (``"Running"``) and any other variant a one-entry ``dict`` (``{"Failed": "why"}``).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import struct
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+__all__ = ["Contract", "Stamped", "WireError", "contract"]
+
+_INTS = {
+    "U8": "<B", "U16": "<H", "U32": "<I", "U64": "<Q",
+    "I8": "<b", "I16": "<h", "I32": "<i", "I64": "<q",
+    "F32": "<f", "F64": "<d",
+}
+_MIME = {"application/bincode": "bincode", "application/json": "json"}
+
+
+class WireError(ValueError):
+    """A payload, encoding string or body that does not fit the contract."""
+
+
+@dataclass
+class Stamped:
+    """One message as it travels: its envelope and its body."""
+
+    schema: str
+    """The schema's name, e.g. ``cmar.Odometry``."""
+    tick: int
+    seq: int
+    source: str
+    body: Any
+
+
+class _Reader:
+    def __init__(self, data: bytes, schema: str):
+        self.data = memoryview(data)
+        self.at = 0
+        self.schema = schema
+
+    def take(self, n: int) -> memoryview:
+        if n > len(self.data) - self.at:
+            raise WireError(
+                f"{self.schema}: payload ends at byte {len(self.data)}, "
+                f"{n} more bytes wanted at byte {self.at}"
+            )
+        out = self.data[self.at:self.at + n]
+        self.at += n
+        return out
+
+    def unpack(self, fmt: str):
+        return struct.unpack(fmt, self.take(struct.calcsize(fmt)))[0]
+
+    def length(self, size: int) -> int:
+        n = self.unpack("<Q")
+        left = len(self.data) - self.at
+        if size and n * size > left:
+            raise WireError(
+                f"{self.schema}: length {n} at byte {self.at - 8} is more than the "
+                f"{left // size} elements left"
+            )
+        return n
+
+
+class Contract:
+    """The schemas of one contract version, from its registry."""
+
+    def __init__(self, registry: dict):
+        self.version: int = registry["contract_version"]
+        self.types: dict = registry["types"]
+        self.bodies: dict[str, str] = {}
+        for key, body in registry["schemas"].items():
+            name, _, version = key.partition("/")
+            self.bodies[name] = body
+            if int(version) != self.version:
+                raise WireError(f"{key}: not of contract version {self.version}")
+
+    # -- encoding strings ---------------------------------------------------------
+
+    def encoding(self, schema: str, fmt: str = "bincode") -> str:
+        """The zenoh encoding string of ``schema`` in ``fmt`` (bincode or json)."""
+        self._body_type(schema)
+        mime = {v: k for k, v in _MIME.items()}[fmt]
+        return f"{mime};{schema}/{self.version}"
+
+    def parse_encoding(self, encoding: str) -> tuple[str, str]:
+        """(format, schema) of an encoding string; a WireError naming what is wrong."""
+        mime, sep, rest = encoding.partition(";")
+        if not sep or mime not in _MIME:
+            raise WireError(f"encoding {encoding!r} is not a cmar encoding")
+        schema, sep, version = rest.partition("/")
+        if not sep or not version.isdigit():
+            raise WireError(f"encoding {encoding!r} has no schema version")
+        self._body_type(schema)
+        if int(version) != self.version:
+            raise WireError(
+                f"{schema}/{version}: this package speaks contract version {self.version}"
+            )
+        return _MIME[mime], schema
+
+    def _body_type(self, schema: str) -> str:
+        try:
+            return self.bodies[schema]
+        except KeyError:
+            raise WireError(f"unknown schema {schema!r}") from None
+
+    # -- payloads -----------------------------------------------------------------
+
+    def decode(self, encoding: str, payload: bytes, expected: str | None = None) -> Stamped:
+        """A payload received under ``encoding``; ``expected`` refuses other schemas."""
+        fmt, schema = self.parse_encoding(encoding)
+        if expected is not None and schema != expected:
+            raise WireError(f"{schema} where {expected} was expected")
+        body_type = self._body_type(schema)
+        if fmt == "json":
+            try:
+                doc = json.loads(bytes(payload))
+                env = (doc["tick"], doc["seq"], doc["source"], doc["body"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise WireError(f"{schema}: not a JSON envelope: {e}") from None
+            return Stamped(schema, *env[:3], self._from_json(body_type, env[3]))
+        r = _Reader(payload, schema)
+        tick, seq = r.unpack("<Q"), r.unpack("<Q")
+        source = self._read_str(r)
+        body = self._read(r, {"TYPENAME": body_type})
+        if r.at != len(r.data):
+            raise WireError(f"{schema}: {len(r.data) - r.at} trailing bytes after the message")
+        return Stamped(schema, tick, seq, source, body)
+
+    def encode(self, msg: Stamped, fmt: str = "bincode") -> tuple[str, bytes]:
+        """(encoding string, payload) of ``msg``."""
+        body_type = self._body_type(msg.schema)
+        enc = self.encoding(msg.schema, fmt)
+        if fmt == "json":
+            body = self._to_json(body_type, msg.body)
+            doc = {"tick": msg.tick, "seq": msg.seq, "source": msg.source, "body": body}
+            return enc, json.dumps(doc, separators=(",", ":")).encode()
+        out = bytearray(struct.pack("<QQ", msg.tick, msg.seq))
+        self._write_str(out, msg.source)
+        self._write(out, {"TYPENAME": body_type}, msg.body, msg.schema)
+        return enc, bytes(out)
+
+    # -- bincode, by format ---------------------------------------------------------
+
+    def _read_str(self, r: _Reader) -> str:
+        raw = r.take(r.length(1))
+        try:
+            return str(raw, "utf-8")
+        except UnicodeDecodeError as e:
+            raise WireError(f"{r.schema}: a string is not UTF-8: {e}") from None
+
+    def _read(self, r: _Reader, f) -> Any:
+        if isinstance(f, str):
+            if f in _INTS:
+                return r.unpack(_INTS[f])
+            if f == "BOOL":
+                b = r.unpack("<B")
+                if b > 1:
+                    raise WireError(f"{r.schema}: {b} is not a bool at byte {r.at - 1}")
+                return b == 1
+            if f == "STR":
+                return self._read_str(r)
+            if f == "BYTES":
+                return bytes(r.take(r.length(1)))
+            if f == "UNIT":
+                return None
+            raise WireError(f"{r.schema}: format {f} is not supported")
+        (kind, inner), = f.items()
+        if kind == "TYPENAME":
+            return self._read_container(r, inner)
+        if kind == "OPTION":
+            tag = r.unpack("<B")
+            if tag > 1:
+                raise WireError(f"{r.schema}: option tag {tag} at byte {r.at - 1}")
+            return self._read(r, inner) if tag else None
+        if kind == "SEQ":
+            n = r.length(max(1, self._min_size(inner)))
+            return [self._read(r, inner) for _ in range(n)]
+        if kind == "MAP":
+            n = r.length(2)
+            return {self._key(self._read(r, inner["KEY"])): self._read(r, inner["VALUE"])
+                    for _ in range(n)}
+        if kind == "TUPLE":
+            return [self._read(r, x) for x in inner]
+        if kind == "TUPLEARRAY":
+            return [self._read(r, inner["CONTENT"]) for _ in range(inner["SIZE"])]
+        raise WireError(f"{r.schema}: format {kind} is not supported")
+
+    def _min_size(self, f, depth: int = 0) -> int:
+        """The fewest bytes one value of format ``f`` takes: bounds a sequence's length
+        by the bytes left before anything is allocated."""
+        if isinstance(f, str):
+            if f in _INTS:
+                return struct.calcsize(_INTS[f])
+            return {"BOOL": 1, "STR": 8, "BYTES": 8}.get(f, 0)
+        (kind, inner), = f.items()
+        if kind == "OPTION":
+            return 1
+        if kind in ("SEQ", "MAP"):
+            return 8
+        if kind == "TUPLEARRAY":
+            return inner["SIZE"] * self._min_size(inner["CONTENT"], depth)
+        if kind == "TUPLE":
+            return sum(self._min_size(x, depth) for x in inner)
+        if kind == "TYPENAME" and depth < 8:
+            (ck, ci), = self.types.get(inner, {"UNITSTRUCT": None}).items()
+            if ck == "STRUCT":
+                return sum(self._min_size(v, depth + 1) for fd in ci for v in fd.values())
+            if ck == "ENUM":
+                return 4
+            if ck == "NEWTYPESTRUCT":
+                return self._min_size(ci, depth + 1)
+        return 0
+
+    @staticmethod
+    def _key(k):
+        return k if isinstance(k, (str, int)) else json.dumps(k)
+
+    def _container(self, name: str, schema: str):
+        try:
+            return self.types[name]
+        except KeyError:
+            raise WireError(f"{schema}: type {name} is not in the registry") from None
+
+    def _read_container(self, r: _Reader, name: str) -> Any:
+        (kind, inner), = self._container(name, r.schema).items()
+        if kind == "STRUCT":
+            return {k: self._read(r, v) for field in inner for k, v in field.items()}
+        if kind == "NEWTYPESTRUCT":
+            return self._read(r, inner)
+        if kind == "TUPLESTRUCT":
+            return [self._read(r, x) for x in inner]
+        if kind == "UNITSTRUCT":
+            return None
+        if kind == "ENUM":
+            index = r.unpack("<I")
+            try:
+                (variant, vf), = inner[str(index)].items()
+            except KeyError:
+                raise WireError(f"{r.schema}: {name} has no variant {index}") from None
+            if vf == "UNIT":
+                return variant
+            (vkind, vinner), = vf.items()
+            if vkind == "NEWTYPE":
+                value = self._read(r, vinner)
+            elif vkind == "TUPLE":
+                value = [self._read(r, x) for x in vinner]
+            else:
+                value = {k: self._read(r, v) for field in vinner for k, v in field.items()}
+            return {variant: value}
+        raise WireError(f"{r.schema}: container {kind} is not supported")
+
+    def _write_str(self, out: bytearray, s: str) -> None:
+        raw = s.encode()
+        out += struct.pack("<Q", len(raw)) + raw
+
+    def _write(self, out: bytearray, f, v, schema: str) -> None:
+        try:
+            self._write_inner(out, f, v, schema)
+        except (struct.error, TypeError, AttributeError) as e:
+            raise WireError(f"{schema}: {v!r} does not fit {f}: {e}") from None
+
+    def _write_inner(self, out: bytearray, f, v, schema: str) -> None:
+        w = lambda f2, v2: self._write_inner(out, f2, v2, schema)  # noqa: E731
+        if isinstance(f, str):
+            if f in _INTS:
+                out += struct.pack(_INTS[f], v)
+            elif f == "BOOL":
+                out += struct.pack("<B", 1 if v else 0)
+            elif f == "STR":
+                self._write_str(out, v)
+            elif f == "BYTES":
+                raw = bytes(v)
+                out += struct.pack("<Q", len(raw)) + raw
+            elif f != "UNIT":
+                raise WireError(f"{schema}: format {f} is not supported")
+            return
+        (kind, inner), = f.items()
+        if kind == "TYPENAME":
+            (ck, ci), = self._container(inner, schema).items()
+            if ck == "STRUCT":
+                for field in ci:
+                    for k, fv in field.items():
+                        if k not in v:
+                            raise WireError(f"{schema}: {inner} has no field {k!r}")
+                        w(fv, v[k])
+            elif ck == "NEWTYPESTRUCT":
+                w(ci, v)
+            elif ck == "TUPLESTRUCT":
+                for x, item in zip(ci, v, strict=True):
+                    w(x, item)
+            elif ck == "ENUM":
+                name = v if isinstance(v, str) else next(iter(v))
+                for index, entry in ci.items():
+                    if name in entry:
+                        out += struct.pack("<I", int(index))
+                        vf = entry[name]
+                        if vf != "UNIT":
+                            (vk, vi), = vf.items()
+                            value = v[name]
+                            if vk == "NEWTYPE":
+                                w(vi, value)
+                            elif vk == "TUPLE":
+                                for x, item in zip(vi, value, strict=True):
+                                    w(x, item)
+                            else:
+                                for field in vi:
+                                    for k, fv in field.items():
+                                        w(fv, value[k])
+                        return
+                raise WireError(f"{schema}: {inner} has no variant {name!r}")
+        elif kind == "OPTION":
+            if v is None:
+                out += b"\0"
+            else:
+                out += b"\1"
+                w(inner, v)
+        elif kind in ("SEQ", "TUPLE", "TUPLEARRAY"):
+            if kind == "SEQ":
+                out += struct.pack("<Q", len(v))
+            elif kind == "TUPLEARRAY" and len(v) != inner["SIZE"]:
+                raise WireError(f"{schema}: {len(v)} values where {inner['SIZE']} are wanted")
+            items = inner if kind == "TUPLE" else [inner["CONTENT"] if kind == "TUPLEARRAY" else inner] * len(v)
+            for x, item in zip(items, v):
+                w(x, item)
+        elif kind == "MAP":
+            out += struct.pack("<Q", len(v))
+            for k, item in v.items():
+                w(inner["KEY"], k)
+                w(inner["VALUE"], item)
+        else:
+            raise WireError(f"{schema}: format {kind} is not supported")
+
+    # -- JSON: serde's own shape, but bytes as bytes --------------------------------
+
+    def _from_json(self, name: str, value: Any) -> Any:
+        return self._json(value, {"TYPENAME": name}, to_wire=False)
+
+    def _to_json(self, name: str, value: Any) -> Any:
+        return self._json(value, {"TYPENAME": name}, to_wire=True)
+
+    def _json(self, v: Any, f, to_wire: bool) -> Any:
+        """Converts between the decoded shape and serde_json's: only bytes differ (a
+        list of numbers in JSON)."""
+        if isinstance(f, str):
+            if f == "BYTES" and v is not None:
+                return list(v) if to_wire else bytes(v)
+            return v
+        (kind, inner), = f.items()
+        if v is None:
+            return None
+        if kind == "TYPENAME":
+            (ck, ci), = self.types[inner].items()
+            if ck == "STRUCT":
+                return {k: self._json(v[k], fv, to_wire) for field in ci for k, fv in field.items()}
+            if ck == "NEWTYPESTRUCT":
+                return self._json(v, ci, to_wire)
+            if ck == "ENUM" and isinstance(v, dict):
+                (name, value), = v.items()
+                for entry in ci.values():
+                    if name in entry and entry[name] != "UNIT":
+                        (vk, vi), = entry[name].items()
+                        if vk == "NEWTYPE":
+                            return {name: self._json(value, vi, to_wire)}
+                        if vk == "STRUCT":
+                            return {name: {k: self._json(value[k], fv, to_wire)
+                                           for field in vi for k, fv in field.items()}}
+                return v
+            return v
+        if kind == "OPTION":
+            return self._json(v, inner, to_wire)
+        if kind == "SEQ":
+            return [self._json(x, inner, to_wire) for x in v]
+        if kind == "TUPLEARRAY":
+            return [self._json(x, inner["CONTENT"], to_wire) for x in v]
+        if kind == "TUPLE":
+            return [self._json(x, fx, to_wire) for fx, x in zip(inner, v)]
+        return v
+
+
+@functools.cache
+def contract() -> Contract:
+    """The contract this package was generated with (``contract_registry.json``)."""
+    text = resources.files(__package__).joinpath("contract_registry.json").read_text()
+    return Contract(json.loads(text))

@@ -1,0 +1,94 @@
+"""The Python codec against the Rust one: every golden payload that `cargo test --test
+golden_bytes` writes to `tests/golden/` (bincode and JSON of the same message) decodes
+to the same body both ways and encodes back to the same bincode bytes; broken payloads
+are WireErrors that say what is wrong."""
+
+import json
+import struct
+from pathlib import Path
+
+import pytest
+
+from cmar import Stamped, WireError, contract
+
+GOLDEN = Path(__file__).resolve().parents[2] / "tests" / "golden"
+NAMES = sorted({p.stem for p in GOLDEN.glob("*.bin")})
+
+
+def schema_of(stem: str) -> str:
+    """The schema a golden file holds: its name's longest prefix that is a schema
+    (`task_status_done` holds a cmar.TaskStatus)."""
+    words = stem.removeprefix("sample_").split("_")
+    for n in range(len(words), 0, -1):
+        name = "cmar." + "".join(w.capitalize() for w in words[:n])
+        if name in contract().bodies:
+            return name
+    raise AssertionError(f"{stem}: no schema")
+
+
+def same(a, b) -> bool:
+    """Equal, floats compared as the f32 or f64 they were (JSON prints an f32 shortest)."""
+    if isinstance(a, float) or isinstance(b, float):
+        return a == b or struct.pack("<f", a) == struct.pack("<f", b)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def test_every_golden_file_is_covered():
+    held = {schema_of(n) for n in NAMES}
+    assert held == set(contract().bodies), set(contract().bodies) - held
+
+
+@pytest.mark.parametrize("stem", NAMES)
+def test_golden_bincode_and_json_decode_alike_and_bincode_round_trips(stem):
+    c = contract()
+    schema = schema_of(stem)
+    binary = (GOLDEN / f"{stem}.bin").read_bytes()
+    text = (GOLDEN / f"{stem}.json").read_bytes()
+    from_bin = c.decode(c.encoding(schema), binary, expected=schema)
+    from_json = c.decode(c.encoding(schema, "json"), text, expected=schema)
+    assert (from_bin.tick, from_bin.seq, from_bin.source) == (
+        from_json.tick, from_json.seq, from_json.source)
+    assert same(from_bin.body, from_json.body), (from_bin.body, from_json.body)
+    enc, again = c.encode(from_bin)
+    assert enc == f"application/bincode;{schema}/{c.version}"
+    assert again == binary, f"{stem}: python wrote {len(again)} bytes, rust {len(binary)}"
+    # JSON out reads back to the same body.
+    enc, doc = c.encode(from_bin, "json")
+    assert same(c.decode(enc, doc).body, from_bin.body)
+    assert json.loads(doc)["source"] == from_bin.source
+
+
+def test_broken_payloads_are_refused_with_their_reason():
+    c = contract()
+    binary = (GOLDEN / "task_request.bin").read_bytes()
+    enc = c.encoding("cmar.TaskRequest")
+    with pytest.raises(WireError, match="payload ends"):
+        c.decode(enc, binary[:-3])
+    with pytest.raises(WireError, match="trailing bytes"):
+        c.decode(enc, binary + b"\0")
+    # The source's length prefix made far larger than the payload.
+    huge = binary[:16] + struct.pack("<Q", 1 << 60) + binary[24:]
+    with pytest.raises(WireError, match="more than"):
+        c.decode(enc, huge)
+    with pytest.raises(WireError, match="unknown schema"):
+        c.decode("application/bincode;cmar.Nope/2", binary)
+    with pytest.raises(WireError, match="contract version"):
+        c.decode(f"application/bincode;cmar.TaskRequest/{c.version + 1}", binary)
+    with pytest.raises(WireError, match="was expected"):
+        c.decode(enc, binary, expected="cmar.Odometry")
+    with pytest.raises(WireError, match="not a cmar encoding"):
+        c.decode("text/plain", binary)
+
+
+def test_a_message_built_in_python_reaches_the_wire():
+    c = contract()
+    msg = Stamped("cmar.CmdVel", tick=11, seq=4, source="actuation",
+                  body={"linear": 0.5, "angular": -1.25})
+    _, payload = c.encode(msg)
+    assert payload == (GOLDEN / "cmd_vel.bin").read_bytes()
+    with pytest.raises(WireError, match="no field"):
+        c.encode(Stamped("cmar.CmdVel", 0, 0, "x", {"linear": 0.5}))
