@@ -62,15 +62,44 @@ pub fn run(args: &ContractArgs) -> Result<()> {
     Ok(())
 }
 
-/// The schema registry as pretty JSON: the body type of each schema, and every type's
+/// The schema registry as pretty JSON: the keys under `cmar/<robot>/` with their schemas
+/// (a per-node key with `<node>` in it), the body type of each schema, and every type's
 /// container format.
 pub fn registry_json() -> Result<String> {
     let bodies: BTreeMap<String, &str> = Schema::ALL
         .iter()
         .map(|&s| (s.to_string(), body_type(s)))
         .collect();
+    let keys = Keys::new("ROBOT")?;
+    let generic = |key: String| key.replacen("cmar/ROBOT/", "", 1).replace("NODE", "<node>");
+    let mut topics: BTreeMap<String, String> = keys
+        .topics()
+        .into_iter()
+        .map(|(k, s)| (generic(k), s.to_string()))
+        .collect();
+    for (key, schema) in [
+        (keys.tick("NODE")?, Schema::TickDone),
+        (keys.memory("NODE")?, Schema::NodeMemory),
+        (keys.diag("NODE")?, Schema::Blob),
+    ] {
+        topics.insert(generic(key), schema.to_string());
+    }
+    let queries: BTreeMap<String, [Option<String>; 2]> =
+        [keys.path(), keys.sim_control(), keys.ground_truth()]
+            .into_iter()
+            .map(|k| {
+                let [q, r] = query_schemas(&keys, &k);
+                (
+                    generic(k),
+                    [q.map(|s| s.to_string()), r.map(|s| s.to_string())],
+                )
+            })
+            .collect();
     let doc = serde_json::json!({
         "contract_version": CONTRACT_VERSION,
+        "keys": topics,
+        "queries": queries,
+        "liveliness": generic(keys.alive("NODE")?),
         "schemas": bodies,
         "types": trace_schemas()?,
     });

@@ -7,15 +7,18 @@ fixed-width integers) and in JSON.
 
 A decoded body is plain Python data shaped as serde's JSON is: a struct is a ``dict``
 of its fields in wire order, a sequence a ``list``, an option ``None`` or the value, a
-fixed-size array a ``list``, ``bytes`` fields are ``bytes``, a unit enum variant is its
+fixed-size array a ``list``, a sequence of numbers an ``array.array`` (``list(a)`` or
+``numpy.asarray(a)`` as you like), ``bytes`` fields are ``bytes``, a unit enum variant is its
 name (``"Running"``) and any other variant a one-entry ``dict`` (``{"Failed": "why"}``).
 """
 
 from __future__ import annotations
 
+import array
 import functools
 import json
 import struct
+import sys
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
@@ -28,6 +31,16 @@ _INTS = {
     "F32": "<f", "F64": "<d",
 }
 _MIME = {"application/bincode": "bincode", "application/json": "json"}
+# A sequence of numbers decodes to an `array.array` of the type code with the same size
+# (one C-speed copy, no per-element loop); numpy takes it as is (`numpy.asarray`).
+_ARRAY = {
+    f: code
+    for f, code in {
+        "U8": "B", "U16": "H", "U32": "I", "U64": "Q",
+        "I8": "b", "I16": "h", "I32": "i", "I64": "q", "F32": "f", "F64": "d",
+    }.items()
+    if array.array(code).itemsize == struct.calcsize(_INTS[f])
+}
 
 
 class WireError(ValueError):
@@ -82,6 +95,15 @@ class Contract:
     def __init__(self, registry: dict):
         self.version: int = registry["contract_version"]
         self.types: dict = registry["types"]
+        # Keys under cmar/<robot>/ → schema; queryables → [request, reply] schemas.
+        self.keys: dict[str, str] = {
+            k: s.partition("/")[0] for k, s in registry.get("keys", {}).items()
+        }
+        self.queries: dict[str, list] = {
+            k: [s and s.partition("/")[0] for s in v]
+            for k, v in registry.get("queries", {}).items()
+        }
+        self.liveliness: str = registry.get("liveliness", "alive/<node>")
         self.bodies: dict[str, str] = {}
         for key, body in registry["schemas"].items():
             name, _, version = key.partition("/")
@@ -189,6 +211,13 @@ class Contract:
             return self._read(r, inner) if tag else None
         if kind == "SEQ":
             n = r.length(max(1, self._min_size(inner)))
+            if isinstance(inner, str) and inner in _ARRAY:
+                # Numbers in one copy: a 160 × 120 depth image is 19 200 of them.
+                a = array.array(_ARRAY[inner])
+                a.frombytes(r.take(n * a.itemsize))
+                if sys.byteorder == "big":
+                    a.byteswap()
+                return a
             return [self._read(r, inner) for _ in range(n)]
         if kind == "MAP":
             n = r.length(2)
@@ -329,6 +358,14 @@ class Contract:
             else:
                 out += b"\1"
                 w(inner, v)
+        elif kind == "SEQ" and isinstance(inner, str) and inner in _ARRAY:
+            a = v if isinstance(v, array.array) else array.array(_ARRAY[inner], v)
+            if a.typecode != _ARRAY[inner]:
+                a = array.array(_ARRAY[inner], a)
+            if sys.byteorder == "big":
+                a = array.array(a.typecode, a)
+                a.byteswap()
+            out += struct.pack("<Q", len(a)) + a.tobytes()
         elif kind in ("SEQ", "TUPLE", "TUPLEARRAY"):
             if kind == "SEQ":
                 out += struct.pack("<Q", len(v))
@@ -383,6 +420,8 @@ class Contract:
             return v
         if kind == "OPTION":
             return self._json(v, inner, to_wire)
+        if kind == "SEQ" and isinstance(inner, str) and inner in _ARRAY:
+            return list(v) if to_wire else array.array(_ARRAY[inner], v)
         if kind == "SEQ":
             return [self._json(x, inner, to_wire) for x in v]
         if kind == "TUPLEARRAY":

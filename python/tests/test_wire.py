@@ -3,6 +3,7 @@ golden_bytes` writes to `tests/golden/` (bincode and JSON of the same message) d
 to the same body both ways and encodes back to the same bincode bytes; broken payloads
 are WireErrors that say what is wrong."""
 
+import array
 import json
 import struct
 from pathlib import Path
@@ -32,6 +33,10 @@ def same(a, b) -> bool:
         return a == b or struct.pack("<f", a) == struct.pack("<f", b)
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, array.array):
+        a = list(a)
+    if isinstance(b, array.array):
+        b = list(b)
     if isinstance(a, list) and isinstance(b, list):
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     return a == b
@@ -92,3 +97,20 @@ def test_a_message_built_in_python_reaches_the_wire():
     assert payload == (GOLDEN / "cmd_vel.bin").read_bytes()
     with pytest.raises(WireError, match="no field"):
         c.encode(Stamped("cmar.CmdVel", 0, 0, "x", {"linear": 0.5}))
+
+
+def test_the_frame_benchmark_runs(capsys):
+    from cmar import bench
+
+    bench.main(["--runs", "3", "--width", "16", "--height", "12"])
+    assert "decode p50" in capsys.readouterr().out
+
+
+def test_a_decoded_frame_holds_its_numbers_in_arrays():
+    from cmar import bench
+
+    c = contract()
+    enc, payload = c.encode(bench.frame(16, 12))
+    body = c.decode(enc, payload).body
+    assert isinstance(body["depth"], array.array) and body["depth"].typecode == "f"
+    assert len(body["segmentation"]) == 16 * 12 and body["segmentation"][8] == 1

@@ -1,0 +1,135 @@
+"""A cmar node in Python over ``eclipse-zenoh``: typed publish, subscribe and query on
+one robot's keys, with the contract's codec, and the liveliness token every node holds.
+
+    from cmar.node import Node
+
+    with Node("dashboard", robot="fetch", connect="tcp/127.0.0.1:7447") as node:
+        node.subscribe("task/status", lambda msg: print(msg.body))
+        node.publish("task/request", {"task": "Ios", "target": {"Category": "mug"},
+                                      "step_limit": 50})
+
+A node of your own runs by the wall clock: it publishes when it likes, and the graph's
+nodes take its messages as they come. ``tick_done`` publishes the tick marker a node
+must send after each tick under the simulated clock (``docs/CONTRACT.md``, "Ticks").
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any, Callable
+
+import zenoh
+
+from cmar.keys import Keys, check_id
+from cmar.wire import Stamped, WireError, contract
+
+log = logging.getLogger("cmar.node")
+
+
+def zenoh_config(connect: str, certs: Path | None = None, identity: str = "laptop") -> zenoh.Config:
+    """A client of the robot's router at ``connect``; with ``certs`` (a ``cmar certs``
+    directory) over TLS with mutual authentication and ``identity``'s password."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps([connect]))
+    # Wait up to 10 s for the router (it may be starting too), then fail with the reason.
+    config.insert_json5("connect/timeout_ms", "10000")
+    if certs is not None:
+        def need(name: str) -> str:
+            path = Path(certs) / name
+            if not path.is_file():
+                raise WireError(f"{path} is missing (cmar certs issue {identity} --dir {certs})")
+            return str(path)
+        cert, key = need(f"{identity}.pem"), need(f"{identity}.key")
+        tls = {"root_ca_certificate": need("ca.pem"), "enable_mtls": True,
+               "verify_name_on_connect": True, "connect_private_key": key,
+               "connect_certificate": cert, "listen_private_key": key,
+               "listen_certificate": cert}
+        password = Path(need(f"{identity}.password")).read_text().strip()
+        config.insert_json5("transport/link/tls", json.dumps(tls))
+        config.insert_json5("transport/auth/usrpwd",
+                            json.dumps({"user": identity, "password": password}))
+    return config
+
+
+class Node:
+    """One node's zenoh session on robot ``robot``'s keys, as ``name``."""
+
+    def __init__(self, name: str, robot: str = "fetch", connect: str = "tcp/127.0.0.1:7447",
+                 certs: Path | None = None, identity: str = "laptop"):
+        self.name = check_id(name)
+        self.keys = Keys(robot)
+        self.contract = contract()
+        self.session = zenoh.open(zenoh_config(connect, certs, identity))
+        self._token = self.session.liveliness().declare_token(self.keys.node("alive", name))
+        self._subs: list = []
+        self._seqs: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
+
+    def __enter__(self) -> "Node":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._subs.clear()
+        self._token.undeclare()
+        self.session.close()
+
+    def _drop(self, key: str, e: Exception) -> None:
+        n = self.dropped.get(key, 0)
+        if n == 0:
+            log.warning("dropping payload on %s: %s (further drops are counted)", key, e)
+        self.dropped[key] = n + 1
+
+    def subscribe(self, suffix: str, callback: Callable[[Stamped], Any]) -> None:
+        """``callback`` gets every message on ``cmar/<robot>/<suffix>``, decoded; a
+        payload that does not fit the key's schema is counted in ``dropped`` and logged
+        once per key."""
+        key = self.keys.key(suffix)
+        schema = self.keys.schema_of(key)
+
+        def on_sample(sample) -> None:
+            try:
+                msg = self.contract.decode(str(sample.encoding), sample.payload.to_bytes(), schema)
+            except WireError as e:
+                self._drop(key, e)
+                return
+            callback(msg)
+
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+
+    def publish(self, suffix: str, body: Any, tick: int = 0, fmt: str = "bincode") -> None:
+        """Puts ``body`` on ``cmar/<robot>/<suffix>`` under the key's schema."""
+        key = self.keys.key(suffix)
+        schema = self.keys.schema_of(key)
+        seq = self._seqs.get(key, 0)
+        self._seqs[key] = seq + 1
+        enc, payload = self.contract.encode(Stamped(schema, tick, seq, self.name, body), fmt)
+        self.session.put(key, payload, encoding=enc)
+
+    def query(self, suffix: str, body: Any = None, timeout: float = 10.0) -> Stamped:
+        """Asks the queryable ``cmar/<robot>/<suffix>`` (e.g. ``map/path``) and returns its
+        reply; a WireError when there is none or it does not decode."""
+        key = self.keys.key(suffix)
+        request, reply = self.contract.queries[suffix]
+        kwargs = {}
+        if request is not None:
+            enc, payload = self.contract.encode(Stamped(request, 0, 0, self.name, body))
+            kwargs = {"payload": payload, "encoding": enc}
+        for r in self.session.get(key, timeout=timeout, **kwargs):
+            if r.ok is not None:
+                return self.contract.decode(str(r.ok.encoding), r.ok.payload.to_bytes(), reply)
+            raise WireError(f"{key}: {r.err.payload.to_bytes().decode(errors='replace')}")
+        raise WireError(f"{key}: no reply within {timeout} s")
+
+    def tick_done(self, tick: int, counts: dict[str, int]) -> None:
+        """The tick marker after tick ``tick``: how many messages it put on each key."""
+        key = self.keys.node("tick", self.name)
+        body = {"node": self.name, "counts": [[k, n] for k, n in sorted(counts.items())]}
+        enc, payload = self.contract.encode(Stamped("cmar.TickDone", tick, tick, self.name, body))
+        self.session.put(key, payload, encoding=enc)
