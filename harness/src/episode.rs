@@ -334,6 +334,12 @@ pub fn supervise(
             bail!("episode did not end within {limit:?}");
         }
         if let Ok(node) = lost.try_recv() {
+            if !names.contains(&node) {
+                // A node outside the graph (a dashboard, a map watcher, a task client)
+                // comes and goes as it likes; the episode does not hang on it.
+                tracing::info!(node = %node, "a node outside the graph left");
+                continue;
+            }
             let gt = ground_truth(&observer, keys).unwrap_or_default();
             let status = TaskStatus {
                 state: TaskState::Failed(format!("node `{node}` lost its liveliness")),

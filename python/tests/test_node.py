@@ -1,14 +1,16 @@
-"""The node helper and the task-client example against a real episode: `cmar episode
---executor zenoh` (every node in its own zenoh session, through its own router), watched
-by `python/examples/task_client.py`; and two Python nodes over a `cmar router`, with
+"""The node helper and the examples against a real episode: `cmar episode --executor
+zenoh` (every node in its own zenoh session, through its own router), followed to its
+end by `python/examples/task_client.py` while `map_watcher.py` saves its map; and two Python nodes over a `cmar router`, with
 garbage under a valid encoding string counted and dropped. Needs the `cmar` binary that
 `cargo test --profile ci` builds (skipped outside CI without it)."""
 
 import os
 import socket
+import struct
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import pytest
@@ -51,20 +53,39 @@ def test_the_task_client_example_follows_a_zenoh_episode_to_its_end():
         [str(CMAR), "episode", "--executor", "zenoh", "--endpoint", f"tcp/127.0.0.1:{port}",
          "--planner", "cmar", "--target", "fork", "--seed", "2"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    png = Path(os.environ.get("TMPDIR", "/tmp")) / f"cmar-bev-{os.getpid()}.png"
+    env = {**os.environ, "PYTHONPATH": str(REPO / "python")}
     try:
         wait_listening(port, episode)
+        watcher = subprocess.Popen(
+            [sys.executable, str(REPO / "python/examples/map_watcher.py"), "--count", "2",
+             "--out", str(png), "--connect", f"tcp/127.0.0.1:{port}"],
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         client = subprocess.run(
             [sys.executable, str(REPO / "python/examples/task_client.py"), "fork", "--no-ask",
              "--connect", f"tcp/127.0.0.1:{port}"],
-            cwd=REPO, capture_output=True, text=True, timeout=240,
-            env={**os.environ, "PYTHONPATH": str(REPO / "python")})
+            cwd=REPO, capture_output=True, text=True, timeout=240, env=env)
         out, _ = episode.communicate(timeout=120)
+        saved, err = watcher.communicate(timeout=30)
     finally:
         episode.kill()
     assert client.returncode == 0, client.stdout + client.stderr
     lines = client.stdout.strip().splitlines()
     assert lines[-1].startswith("step ") and "Done" in lines[-1], lines
-    assert "success" in out.lower() or "found" in out.lower(), out
+    # The watcher left mid-episode: a node outside the graph, which the episode outlives.
+    assert "success true" in out, out
+    # The map watcher saved the BEV twice; the PNG is the size it said, every row there.
+    assert watcher.returncode == 0, saved + err
+    said = saved.strip().splitlines()
+    assert len(said) == 2, said
+    w, h = (int(x) for x in said[-1].split(": ")[1].split(" cells")[0].split(" x "))
+    data = png.read_bytes()
+    assert data.startswith(b"\x89PNG\r\n\x1a\n")
+    assert struct.unpack(">II", data[16:24]) == (w, h)
+    idat = data.index(b"IDAT")
+    (length,) = struct.unpack(">I", data[idat - 4:idat])
+    assert len(zlib.decompress(data[idat + 4:idat + 4 + length])) == (w + 1) * h
+    png.unlink()
 
 
 def test_two_python_nodes_over_a_router_and_garbage_dropped():
