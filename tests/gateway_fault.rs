@@ -23,7 +23,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use cmar_msgs::{Keys, Msg, TaskStatus};
-use cmar_runtime::Observer;
 use common::{cmar_cmd as cmar, Background as Proc};
 use fake_llm::{last_user_message, FakeLlm, Reply};
 use netns::deployment::{veth_or_skip, Deployment, Setup};
@@ -114,13 +113,7 @@ fn the_llm_gateway_killed_across_the_link_leaves_the_embedded_fallback_answering
     // Once the planner has used an answer of the gateway's LLM (a question it asked that
     // the fallback did not answer), the gateway dies.
     let keys = Keys::new("fetch").unwrap();
-    let watcher = Observer::open(
-        cmar_harness::secure::client(&run.certs, "laptop", &run.endpoint).expect("watcher"),
-        keys.clone(),
-        "watcher",
-    )
-    .expect("the watcher joins");
-    let (_sub, statuses) = watcher.subscribe(&keys.task_status()).unwrap();
+    let (_watcher, (_sub, statuses)) = run.watch(&keys.task_status());
     let llm_answered = |s: &TaskStatus| s.reasoner_calls > s.fallbacks;
     let deadline = Instant::now() + Duration::from_secs(150);
     let mut before = None;

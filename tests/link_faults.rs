@@ -28,7 +28,6 @@ mod netns;
 use std::time::{Duration, Instant};
 
 use cmar_msgs::{Keys, Msg};
-use cmar_runtime::Observer;
 use netns::deployment::{can_run, skip_without_namespace, veth_or_skip, Deployment, NAMES};
 
 /// The narrow link's rate each way, kbit/s (`CMAR_LINK_KBIT` to try another).
@@ -73,13 +72,7 @@ fn a_cut_laptop_link_stops_the_base_every_time_and_the_search_ends_found() {
     let run = Deployment::start(link.ns(), link.robot_ip(), "cut", false);
     // Watch the base's commands from the robot's side.
     let keys = Keys::new("fetch").unwrap();
-    let watcher = Observer::open(
-        cmar_harness::secure::client(&run.certs, "laptop", &run.endpoint).expect("watcher"),
-        keys.clone(),
-        "watcher",
-    )
-    .expect("the watcher joins");
-    let (_sub, cmds) = watcher.subscribe(&keys.cmd_vel()).unwrap();
+    let (_watcher, (_sub, cmds)) = run.watch(&keys.cmd_vel());
     let mut measured = Vec::new();
     for n in 0..cuts {
         // Until the base has been commanded to move for 10 commands in a row.

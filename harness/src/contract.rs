@@ -3,8 +3,8 @@
 //! encoding strings, and who publishes, subscribes, answers or asks on it (from the node
 //! specs of the deployment graph, with the headless sim and the hardware bridge as its
 //! two bridges); the tick, liveliness, memory and LLM keys; and every schema's fields in
-//! their wire order, as serde lays them out (`serde-reflection`, traced from the codec's
-//! sample message of each schema). The same registry goes to
+//! their wire order, as serde lays them out (`serde-reflection`, traced by deserializing
+//! every body type). The same registry goes to
 //! `python/cmar/contract_registry.json`, from which the Python package's codec reads and
 //! writes every schema (and any other language's generator can).
 //! `cmar contract --check` fails when a committed file is not what the code says.
@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, bail, Context, Result};
 use cmar_fetch_ros1::FetchRos1Node;
 use cmar_msgs::keys::CONTRACT_VERSION;
-use cmar_msgs::{samples, Format as WireFormat, Keys, Msg, Schema, WireEncoding};
+use cmar_msgs::{Format as WireFormat, Keys, Schema, WireEncoding};
 use cmar_node::NodeSpec;
 use serde_reflection::{ContainerFormat, Format, Named, Registry, Samples, Tracer, TracerConfig};
 
@@ -359,45 +359,12 @@ fn body_type(schema: Schema) -> &'static str {
     }
 }
 
-/// A registry of every type the schemas' bodies hold, traced from their samples.
+/// A registry of every type the schemas' bodies hold, traced by deserializing them.
 fn trace_schemas() -> Result<Registry> {
     let mut tracer = Tracer::new(TracerConfig::default());
-    let mut seen = Samples::new();
-    for schema in Schema::ALL {
-        let msg = samples::sample(schema);
-        let traced = match &msg {
-            Msg::CameraFrame(b) => tracer.trace_value(&mut seen, b.as_ref()),
-            Msg::Odometry(b) => tracer.trace_value(&mut seen, b),
-            Msg::ContainerView(b) => tracer.trace_value(&mut seen, b),
-            Msg::ObjectObservations(b) => tracer.trace_value(&mut seen, b),
-            Msg::BevMap(b) => tracer.trace_value(&mut seen, b.as_ref()),
-            Msg::MapTopology(b) => tracer.trace_value(&mut seen, b.as_ref()),
-            Msg::PathRequest(b) => tracer.trace_value(&mut seen, b),
-            Msg::PathReply(b) => tracer.trace_value(&mut seen, b),
-            Msg::PlanDecision(b) => tracer.trace_value(&mut seen, b),
-            Msg::SceneGraph(b) => tracer.trace_value(&mut seen, b.as_ref()),
-            Msg::ActuationGoal(b) => tracer.trace_value(&mut seen, b),
-            Msg::CmdVel(b) => tracer.trace_value(&mut seen, b),
-            Msg::Articulate(b) => tracer.trace_value(&mut seen, b),
-            Msg::ActuationStatus(b) => tracer.trace_value(&mut seen, b),
-            Msg::TaskRequest(b) => tracer.trace_value(&mut seen, b),
-            Msg::TaskStatus(b) => tracer.trace_value(&mut seen, b),
-            Msg::SimControl(b) => tracer.trace_value(&mut seen, b),
-            Msg::SimReply(b) => tracer.trace_value(&mut seen, b),
-            Msg::GroundTruth(b) => tracer.trace_value(&mut seen, b),
-            Msg::Blob(b) => tracer.trace_value(&mut seen, b),
-            Msg::TickDone(b) => tracer.trace_value(&mut seen, b),
-            Msg::Safety(b) => tracer.trace_value(&mut seen, b),
-            Msg::Detections(b) => tracer.trace_value(&mut seen, b.as_ref()),
-            Msg::HeadCommand(b) => tracer.trace_value(&mut seen, b),
-            Msg::JointState(b) => tracer.trace_value(&mut seen, b),
-            Msg::NodeMemory(b) => tracer.trace_value(&mut seen, b),
-        };
-        traced.map_err(|e| anyhow!("tracing {schema}: {e}"))?;
-    }
-    // A sample shows one variant of each enum; deserializing a type explores the rest of
-    // its own variants, but not those of the enums inside it, which are traced first by
-    // name (`registry()` below names any that are missing).
+    let seen = Samples::new();
+    // Deserializing a type explores every variant of its own, but not of the enums
+    // inside it: those come first, by name (`registry()` names any that are missing).
     macro_rules! every_variant {
         ($($t:ty),* $(,)?) => {$(
             tracer
@@ -407,6 +374,7 @@ fn trace_schemas() -> Result<Registry> {
     }
     use cmar_msgs::types::*;
     every_variant!(
+        // Enums inside the bodies.
         ArticulateAction,
         GoalKind,
         GoalState,
@@ -416,8 +384,7 @@ fn trace_schemas() -> Result<Registry> {
         TaskState,
         FrontierKind,
         Relation,
-    );
-    every_variant!(
+        // The bodies.
         CameraFrame,
         Odometry,
         ContainerView,

@@ -9,12 +9,21 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use cmar_fetch_ros1::rosmaster::RosCore;
+use cmar_msgs::Keys;
+use cmar_node::Input;
+use cmar_runtime::Observer;
 
 use crate::common::{self, cmar_cmd, log_tails, Background};
 
 pub const NAMES: [&str; 9] = [
     "router", "router2", "robot", "sim-ros", "detector", "laptop", "laptop2", "gateway", "task",
 ];
+
+/// A subscriber (keep it) and what arrives on its key.
+pub type Subscription = (
+    zenoh::pubsub::Subscriber<()>,
+    std::sync::mpsc::Receiver<Input>,
+);
 
 /// Starts a process once the robot's router listens: given the certificates' directory,
 /// the router's endpoint and the log directory.
@@ -146,6 +155,21 @@ impl Deployment {
         let mut c = cmar_cmd();
         c.args(["deploy", "router", "--config", file]);
         Background::spawn(c, log, dir)
+    }
+
+    /// Follows `key` from the robot's side, as the laptop's identity: the subscriber
+    /// (keep it) and what arrives.
+    pub fn watch(&self, key: &str) -> (Observer, Subscription) {
+        let keys = Keys::new("fetch").unwrap();
+        let watcher = Observer::open(
+            cmar_harness::secure::client(&self.certs, "laptop", &self.endpoint)
+                .expect("the watcher's config"),
+            keys,
+            "watcher",
+        )
+        .expect("the watcher joins");
+        let sub = watcher.subscribe(key).unwrap();
+        (watcher, sub)
     }
 
     /// Waits for the planner's first decision of the search.
