@@ -10,6 +10,10 @@ of its fields in wire order, a sequence a ``list``, an option ``None`` or the va
 fixed-size array a ``list``, a sequence of numbers an ``array.array`` (``list(a)`` or
 ``numpy.asarray(a)`` as you like), ``bytes`` fields are ``bytes``, a unit enum variant is its
 name (``"Running"``) and any other variant a one-entry ``dict`` (``{"Failed": "why"}``).
+
+To encode, a sequence of numbers may also be anything with the buffer protocol: a numpy
+array (of any shape, read in C order; another dtype is cast as ``astype`` casts), a
+``memoryview`` or ``bytes``-like of the element type. An image goes out in one copy.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import array
 import functools
 import json
+import reprlib
 import struct
 import sys
 from dataclasses import dataclass
@@ -41,6 +46,59 @@ _ARRAY = {
     }.items()
     if array.array(code).itemsize == struct.calcsize(_INTS[f])
 }
+# The kind of each struct format character, so that a buffer's elements are matched by
+# what they are rather than by their letter (numpy's int64 is "l", array's "q").
+_KIND = {**dict.fromkeys("efd", "f"), **dict.fromkeys("bhilqn", "i"),
+         **dict.fromkeys("BHILQN", "u")}
+
+
+def _number_bytes(v, f: str) -> tuple[int, bytes]:
+    """(count, little-endian bytes) of a sequence of numbers of format ``f`` (``F32``,
+    ``U32``, ...): an ``array.array``, a buffer (numpy array, memoryview) or an iterable."""
+    code = _ARRAY[f]
+    size = array.array(code).itemsize
+    try:
+        view = memoryview(v)
+    except TypeError:
+        view = None
+    if view is not None:
+        order, letter = view.format[:-1] or "@", view.format[-1:]
+        little = order == "<" or (order in "@=" and sys.byteorder == "little")
+        if little and _KIND.get(letter) == _KIND[code] and view.itemsize == size:
+            # C order whatever the strides: one copy.
+            return view.nbytes // size, view.tobytes()
+        if hasattr(v, "astype") and hasattr(v, "tobytes"):
+            # A numpy array of another dtype or byte order: one cast, at C speed.
+            cast = v.astype(f"<{_KIND[code]}{size}")
+            return cast.size, cast.tobytes()
+    a = v if isinstance(v, array.array) and v.typecode == code else array.array(code, v)
+    if sys.byteorder == "big":
+        a = array.array(code, a)
+        a.byteswap()
+    return len(a), a.tobytes()
+
+
+def _number_list(v, f: str) -> list:
+    """The numbers of ``v`` as a list, read as :func:`_number_bytes` reads them."""
+    if isinstance(v, (list, tuple)):
+        return list(v)
+    _, raw = _number_bytes(v, f)
+    a = array.array(_ARRAY[f])
+    a.frombytes(raw)
+    if sys.byteorder == "big":
+        a.byteswap()
+    return a.tolist()
+
+
+def _json_default(v):
+    """numpy scalars and arrays where JSON wants numbers and lists."""
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    if hasattr(v, "__index__"):
+        return v.__index__()
+    if hasattr(v, "__float__"):
+        return float(v)
+    raise TypeError(f"{type(v).__name__} is not JSON")
 
 
 class WireError(ValueError):
@@ -151,10 +209,18 @@ class Contract:
         if fmt == "json":
             try:
                 doc = json.loads(bytes(payload))
-                env = (doc["tick"], doc["seq"], doc["source"], doc["body"])
-            except (ValueError, KeyError, TypeError) as e:
+                tick, seq, source = (self._read_json(doc[k], f, schema)
+                                     for k, f in (("tick", "U64"), ("seq", "U64"), ("source", "STR")))
+                body = doc["body"]
+            # RecursionError: nesting deeper than the interpreter's stack (serde_json stops
+            # at 128 levels).
+            except (ValueError, KeyError, TypeError, RecursionError) as e:
                 raise WireError(f"{schema}: not a JSON envelope: {e}") from None
-            return Stamped(schema, *env[:3], self._from_json(body_type, env[3]))
+            try:
+                body = self._read_json(body, {"TYPENAME": body_type}, schema)
+            except RecursionError:
+                raise WireError(f"{schema}: the JSON body nests too deep") from None
+            return Stamped(schema, tick, seq, source, body)
         r = _Reader(payload, schema)
         tick, seq = r.unpack("<Q"), r.unpack("<Q")
         source = self._read_str(r)
@@ -168,9 +234,16 @@ class Contract:
         body_type = self._body_type(msg.schema)
         enc = self.encoding(msg.schema, fmt)
         if fmt == "json":
+            # The bincode writer checks every field's type and range: a body it refuses
+            # would be refused by the Rust side too, so JSON is held to the same.
+            self._write(bytearray(), {"TYPENAME": body_type}, msg.body, msg.schema)
             body = self._to_json(body_type, msg.body)
             doc = {"tick": msg.tick, "seq": msg.seq, "source": msg.source, "body": body}
-            return enc, json.dumps(doc, separators=(",", ":")).encode()
+            try:
+                text = json.dumps(doc, separators=(",", ":"), default=_json_default)
+            except (TypeError, ValueError) as e:
+                raise WireError(f"{msg.schema}: the body is not JSON: {e}") from None
+            return enc, text.encode()
         out = bytearray(struct.pack("<QQ", msg.tick, msg.seq))
         self._write_str(out, msg.source)
         self._write(out, {"TYPENAME": body_type}, msg.body, msg.schema)
@@ -300,8 +373,10 @@ class Contract:
     def _write(self, out: bytearray, f, v, schema: str) -> None:
         try:
             self._write_inner(out, f, v, schema)
-        except (struct.error, TypeError, AttributeError) as e:
-            raise WireError(f"{schema}: {v!r} does not fit {f}: {e}") from None
+        except WireError:
+            raise
+        except (struct.error, TypeError, AttributeError, OverflowError, ValueError) as e:
+            raise WireError(f"{schema}: {reprlib.repr(v)} does not fit {f}: {e}") from None
 
     def _write_inner(self, out: bytearray, f, v, schema: str) -> None:
         w = lambda f2, v2: self._write_inner(out, f2, v2, schema)  # noqa: E731
@@ -359,13 +434,8 @@ class Contract:
                 out += b"\1"
                 w(inner, v)
         elif kind == "SEQ" and isinstance(inner, str) and inner in _ARRAY:
-            a = v if isinstance(v, array.array) else array.array(_ARRAY[inner], v)
-            if a.typecode != _ARRAY[inner]:
-                a = array.array(_ARRAY[inner], a)
-            if sys.byteorder == "big":
-                a = array.array(a.typecode, a)
-                a.byteswap()
-            out += struct.pack("<Q", len(a)) + a.tobytes()
+            n, raw = _number_bytes(v, inner)
+            out += struct.pack("<Q", n) + raw
         elif kind in ("SEQ", "TUPLE", "TUPLEARRAY"):
             if kind == "SEQ":
                 out += struct.pack("<Q", len(v))
@@ -384,51 +454,157 @@ class Contract:
 
     # -- JSON: serde's own shape, but bytes as bytes --------------------------------
 
-    def _from_json(self, name: str, value: Any) -> Any:
-        return self._json(value, {"TYPENAME": name}, to_wire=False)
-
     def _to_json(self, name: str, value: Any) -> Any:
-        return self._json(value, {"TYPENAME": name}, to_wire=True)
+        return self._json(value, {"TYPENAME": name})
 
-    def _json(self, v: Any, f, to_wire: bool) -> Any:
-        """Converts between the decoded shape and serde_json's: only bytes differ (a
-        list of numbers in JSON)."""
+    def _json(self, v: Any, f) -> Any:
+        """A checked body in serde_json's shape: only bytes and number sequences differ
+        (lists of numbers in JSON)."""
         if isinstance(f, str):
-            if f == "BYTES" and v is not None:
-                return list(v) if to_wire else bytes(v)
-            return v
+            return list(v) if f == "BYTES" and v is not None else v
         (kind, inner), = f.items()
         if v is None:
             return None
         if kind == "TYPENAME":
             (ck, ci), = self.types[inner].items()
             if ck == "STRUCT":
-                return {k: self._json(v[k], fv, to_wire) for field in ci for k, fv in field.items()}
+                return {k: self._json(v[k], fv) for field in ci for k, fv in field.items()}
             if ck == "NEWTYPESTRUCT":
-                return self._json(v, ci, to_wire)
+                return self._json(v, ci)
+            if ck == "TUPLESTRUCT":
+                return [self._json(x, fx) for fx, x in zip(ci, v)]
             if ck == "ENUM" and isinstance(v, dict):
                 (name, value), = v.items()
-                for entry in ci.values():
-                    if name in entry and entry[name] != "UNIT":
-                        (vk, vi), = entry[name].items()
-                        if vk == "NEWTYPE":
-                            return {name: self._json(value, vi, to_wire)}
-                        if vk == "STRUCT":
-                            return {name: {k: self._json(value[k], fv, to_wire)
-                                           for field in vi for k, fv in field.items()}}
-                return v
+                vf = next(e[name] for e in ci.values() if name in e)
+                (vk, vi), = vf.items()
+                if vk == "NEWTYPE":
+                    return {name: self._json(value, vi)}
+                if vk == "TUPLE":
+                    return {name: [self._json(x, fx) for fx, x in zip(vi, value)]}
+                return {name: {k: self._json(value[k], fv) for field in vi for k, fv in field.items()}}
             return v
         if kind == "OPTION":
-            return self._json(v, inner, to_wire)
+            return self._json(v, inner)
         if kind == "SEQ" and isinstance(inner, str) and inner in _ARRAY:
-            return list(v) if to_wire else array.array(_ARRAY[inner], v)
+            return _number_list(v, inner)
         if kind == "SEQ":
-            return [self._json(x, inner, to_wire) for x in v]
+            return [self._json(x, inner) for x in v]
         if kind == "TUPLEARRAY":
-            return [self._json(x, inner["CONTENT"], to_wire) for x in v]
+            return [self._json(x, inner["CONTENT"]) for x in v]
         if kind == "TUPLE":
-            return [self._json(x, fx, to_wire) for fx, x in zip(inner, v)]
+            return [self._json(x, fx) for fx, x in zip(inner, v)]
+        if kind == "MAP":
+            return {k: self._json(x, inner["VALUE"]) for k, x in v.items()}
         return v
+
+    def _read_json(self, v: Any, f, schema: str) -> Any:
+        """A parsed JSON value of format ``f`` in the decoded shape, checked as serde_json
+        checks it: the type of every value, integer ranges, every field present (unknown
+        ones ignored, as serde does), enum variants by name."""
+        def bad(why: str = "") -> WireError:
+            return WireError(f"{schema}: {reprlib.repr(v)} is not {_describe(f)}{why}")
+
+        r = lambda x, fx: self._read_json(x, fx, schema)  # noqa: E731
+        if isinstance(f, str):
+            if f in _INTS:
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise bad()
+                if f[0] == "F":
+                    return float(v)
+                if not isinstance(v, int):
+                    raise bad()
+                try:
+                    struct.pack(_INTS[f], v)
+                except struct.error:
+                    raise bad(" (out of range)") from None
+                return v
+            want = {"BOOL": bool, "STR": str, "BYTES": list, "UNIT": type(None)}.get(f)
+            if want is None:
+                raise WireError(f"{schema}: format {f} is not supported")
+            if not isinstance(v, want):
+                raise bad()
+            if f == "BYTES":
+                try:
+                    return bytes(v)
+                except (TypeError, ValueError):
+                    raise bad() from None
+            return v
+        (kind, inner), = f.items()
+        if kind == "OPTION":
+            return None if v is None else r(v, inner)
+        if kind in ("SEQ", "TUPLE", "TUPLEARRAY") and not isinstance(v, list):
+            raise bad()
+        if kind == "SEQ" and isinstance(inner, str) and inner in _ARRAY:
+            if any(isinstance(x, bool) for x in v):
+                raise bad()
+            try:
+                return array.array(_ARRAY[inner], v)
+            except (TypeError, OverflowError):
+                raise bad() from None
+        if kind == "SEQ":
+            return [r(x, inner) for x in v]
+        if kind == "TUPLE":
+            if len(v) != len(inner):
+                raise bad()
+            return [r(x, fx) for fx, x in zip(inner, v)]
+        if kind == "TUPLEARRAY":
+            if len(v) != inner["SIZE"]:
+                raise bad()
+            return [r(x, inner["CONTENT"]) for x in v]
+        if kind == "MAP":
+            if not isinstance(v, dict):
+                raise bad()
+            return {k: r(x, inner["VALUE"]) for k, x in v.items()}
+        if kind != "TYPENAME":
+            raise WireError(f"{schema}: format {kind} is not supported")
+        (ck, ci), = self._container(inner, schema).items()
+        if ck == "STRUCT":
+            return self._read_json_fields(v, ci, inner, schema)
+        if ck == "NEWTYPESTRUCT":
+            return r(v, ci)
+        if ck == "TUPLESTRUCT":
+            return r(v, {"TUPLE": ci})
+        if ck == "UNITSTRUCT":
+            return r(v, "UNIT")
+        # An enum: a unit variant by its name, any other as {name: payload}.
+        variants = {name: vf for entry in ci.values() for name, vf in entry.items()}
+        if isinstance(v, str):
+            if variants.get(v) != "UNIT":
+                raise bad(f" (no unit variant {v!r})")
+            return v
+        if not (isinstance(v, dict) and len(v) == 1):
+            raise bad()
+        (name, value), = v.items()
+        vf = variants.get(name)
+        if vf is None or vf == "UNIT":
+            raise bad(f" (no variant {name!r} with a payload)")
+        (vk, vi), = vf.items()
+        if vk == "NEWTYPE":
+            return {name: r(value, vi)}
+        if vk == "TUPLE":
+            return {name: r(value, {"TUPLE": vi})}
+        return {name: self._read_json_fields(value, vi, f"{inner}::{name}", schema)}
+
+    def _read_json_fields(self, v: Any, fields: list, name: str, schema: str) -> dict:
+        if not isinstance(v, dict):
+            raise WireError(f"{schema}: {reprlib.repr(v)} is not a {name}")
+        out = {}
+        for field in fields:
+            for k, fv in field.items():
+                if k not in v:
+                    raise WireError(f"{schema}: {name} has no field {k!r}")
+                out[k] = self._read_json(v[k], fv, schema)
+        return out
+
+
+def _describe(f) -> str:
+    if isinstance(f, str):
+        return {"BOOL": "a bool", "STR": "a string", "BYTES": "a list of bytes",
+                "UNIT": "null"}.get(f, f"a {f.lower()}")
+    (kind, inner), = f.items()
+    if kind == "TYPENAME":
+        return f"a {inner}"
+    return f"a {kind.lower()}"
 
 
 @functools.cache

@@ -114,3 +114,80 @@ def test_a_decoded_frame_holds_its_numbers_in_arrays():
     body = c.decode(enc, payload).body
     assert isinstance(body["depth"], array.array) and body["depth"].typecode == "f"
     assert len(body["segmentation"]) == 16 * 12 and body["segmentation"][8] == 1
+
+
+def test_numbers_go_out_from_numpy_and_buffers_in_one_copy():
+    np = pytest.importorskip("numpy")
+    from cmar import bench
+
+    c = contract()
+    msg = bench.frame(8, 6)
+    _, want = c.encode(msg)
+    depth, seg = msg.body["depth"], msg.body["segmentation"]
+    as_numpy = [
+        (np.asarray(depth, dtype=np.float32), np.asarray(seg, dtype=np.uint32)),
+        # Another dtype is cast; a 2-D image is read in C order; strides are followed.
+        (np.asarray(depth, dtype=np.float64).reshape(6, 8), np.asarray(seg, dtype=np.int64)),
+        (np.asarray(depth, dtype=">f4"), np.repeat(np.asarray(seg, dtype=np.uint32), 2)[::2]),
+        (memoryview(array.array("f", depth)), bytearray(array.array("I", seg).tobytes())),
+    ]
+    for d, s in as_numpy:
+        body = {**msg.body, "depth": d, "segmentation": s}
+        if isinstance(s, bytearray):
+            # Raw bytes are one number a byte: only a buffer of the element type fits.
+            body["segmentation"] = memoryview(s).cast("I")
+        _, got = c.encode(Stamped(msg.schema, msg.tick, msg.seq, msg.source, body))
+        assert got == want
+        _, doc = c.encode(Stamped(msg.schema, msg.tick, msg.seq, msg.source, body), "json")
+        back = c.decode(c.encoding(msg.schema, "json"), doc).body
+        assert list(back["segmentation"]) == list(seg)
+    # numpy scalars where the schema wants numbers, in both formats.
+    scalars = {"linear": np.float32(0.5), "angular": np.float64(-1.25)}
+    _, payload = c.encode(Stamped("cmar.CmdVel", 11, 4, "actuation", scalars))
+    assert payload == (GOLDEN / "cmd_vel.bin").read_bytes()
+    _, doc = c.encode(Stamped("cmar.CmdVel", 11, 4, "actuation", scalars), "json")
+    assert json.loads(doc)["body"] == {"linear": 0.5, "angular": -1.25}
+
+
+def test_a_value_that_does_not_fit_is_a_wire_error():
+    c = contract()
+    frame = {"instance": -1, "action": "Open"}
+    with pytest.raises(WireError, match="does not fit"):
+        c.encode(Stamped("cmar.Articulate", 0, 0, "x", frame))
+    with pytest.raises(WireError, match="no variant"):
+        c.encode(Stamped("cmar.Articulate", 0, 0, "x", {"instance": 1, "action": "Ajar"}))
+    with pytest.raises(WireError, match="no field"):
+        c.encode(Stamped("cmar.CmdVel", 0, 0, "x", {"linear": 0.5}), "json")
+
+
+def test_a_json_body_is_checked_as_serde_checks_it():
+    c = contract()
+
+    def body(schema, value):
+        doc = json.dumps({"tick": 1, "seq": 0, "source": "x", "body": value}).encode()
+        return c.decode(c.encoding(schema, "json"), doc, expected=schema).body
+
+    assert body("cmar.CmdVel", {"linear": 1, "angular": 0.5, "extra": 3}) == {
+        "linear": 1.0, "angular": 0.5}
+    status = {"state": {"Done": {"instance": None}}, "steps": 3, "reasoner_calls": 0,
+              "tokens": 0, "fallbacks": 0}
+    assert body("cmar.TaskStatus", status)["state"] == {"Done": {"instance": None}}
+    refused = [
+        ("cmar.CmdVel", {"linear": "fast", "angular": 0.0}, "is not a f64"),
+        ("cmar.CmdVel", {"linear": True, "angular": 0.0}, "is not a f64"),
+        ("cmar.CmdVel", {"linear": 0.0}, "no field 'angular'"),
+        ("cmar.Articulate", {"instance": 2**32, "action": "Open"}, "out of range"),
+        ("cmar.Articulate", {"instance": 1.5, "action": "Open"}, "is not a u32"),
+        ("cmar.Articulate", {"instance": 1, "action": "Ajar"}, "no unit variant"),
+        ("cmar.TaskStatus", {**status, "state": {"Running": None}}, "with a payload"),
+        ("cmar.TaskStatus", {**status, "state": {"Done": 3}}, "is not a TaskState::Done"),
+        ("cmar.Blob", {"bytes": [1, 256]}, "list of bytes"),
+        ("cmar.TickDone", {"node": "a", "counts": [["k", 1, 2]]}, "is not a tuple"),
+        ("cmar.Detections", {"seq": 0, "stamp": 0, "width": 1, "height": 1, "detector": "d",
+                             "mask": [1.5], "detections": []}, "is not a seq"),
+    ]
+    for schema, value, match in refused:
+        with pytest.raises(WireError, match=match):
+            body(schema, value)
+    with pytest.raises(WireError, match="not a JSON envelope"):
+        c.decode(c.encoding("cmar.TickDone", "json"), b"[" * 100_000)
