@@ -28,15 +28,25 @@ from cmar.wire import Stamped, WireError, contract
 log = logging.getLogger("cmar.node")
 
 
-def zenoh_config(connect: str, certs: Path | None = None, identity: str = "laptop") -> zenoh.Config:
+def zenoh_config(connect: str | None, certs: Path | None = None, identity: str = "laptop",
+                 config_file: Path | None = None) -> zenoh.Config:
     """A client of the robot's router at ``connect``; with ``certs`` (a ``cmar certs``
-    directory) over TLS with mutual authentication and ``identity``'s password."""
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([connect]))
-    # Wait up to 10 s for the router (it may be starting too), then fail with the reason.
-    config.insert_json5("connect/timeout_ms", "10000")
+    directory) over TLS with mutual authentication and ``identity``'s password. With
+    ``config_file`` (e.g. ``config/zenoh/robot-peer.json5``) the file's settings instead
+    of a plain client's, its endpoints replaced by ``connect`` when that is given."""
+    if config_file is not None:
+        config = zenoh.Config.from_file(str(config_file))
+        if connect:
+            config.insert_json5("connect/endpoints", json.dumps([connect]))
+    else:
+        if not connect:
+            raise WireError("a zenoh client needs an endpoint to connect to")
+        config = zenoh.Config()
+        config.insert_json5("mode", '"client"')
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("connect/endpoints", json.dumps([connect]))
+        # Wait up to 10 s for the router (it may be starting too), then fail with the reason.
+        config.insert_json5("connect/timeout_ms", "10000")
     if certs is not None:
         def need(name: str) -> str:
             path = Path(certs) / name
@@ -49,6 +59,8 @@ def zenoh_config(connect: str, certs: Path | None = None, identity: str = "lapto
                "connect_certificate": cert, "listen_private_key": key,
                "listen_certificate": cert}
         password = Path(need(f"{identity}.password")).read_text().strip()
+        if not password:
+            raise WireError(f"{certs}/{identity}.password is empty")
         config.insert_json5("transport/link/tls", json.dumps(tls))
         config.insert_json5("transport/auth/usrpwd",
                             json.dumps({"user": identity, "password": password}))
@@ -56,18 +68,36 @@ def zenoh_config(connect: str, certs: Path | None = None, identity: str = "lapto
 
 
 class Node:
-    """One node's zenoh session on robot ``robot``'s keys, as ``name``."""
+    """One node's zenoh session on robot ``robot``'s keys, as ``name``.
+
+    ``config`` is a zenoh config of your own in place of a client of ``connect``.
+    ``announce=False`` holds the liveliness token back until ``announce()``, to be called
+    once every subscription is declared: whoever waits for the token then misses nothing.
+    ``block=True`` makes a congested link hold a publication back rather than drop it, as
+    the Rust nodes' publishers do under the simulated clock (by the wall clock they drop).
+    """
 
     def __init__(self, name: str, robot: str = "fetch", connect: str = "tcp/127.0.0.1:7447",
-                 certs: Path | None = None, identity: str = "laptop"):
+                 certs: Path | None = None, identity: str = "laptop", *,
+                 config: zenoh.Config | None = None, announce: bool = True, block: bool = False):
         self.name = check_id(name)
         self.keys = Keys(robot)
         self.contract = contract()
-        self.session = zenoh.open(zenoh_config(connect, certs, identity))
-        self._token = self.session.liveliness().declare_token(self.keys.node("alive", name))
+        self.session = zenoh.open(config if config is not None
+                                  else zenoh_config(connect, certs, identity))
+        self._token = None
         self._subs: list = []
+        self._pubs: dict[str, Any] = {}
+        self._congestion = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
         self._seqs: dict[str, int] = {}
         self.dropped: dict[str, int] = {}
+        if announce:
+            self.announce()
+
+    def announce(self) -> None:
+        """Declares the node's liveliness token ``cmar/<robot>/alive/<name>`` (once)."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(self.keys.node("alive", self.name))
 
     def __enter__(self) -> "Node":
         return self
@@ -77,8 +107,18 @@ class Node:
 
     def close(self) -> None:
         self._subs.clear()
-        self._token.undeclare()
+        self._pubs.clear()
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
         self.session.close()
+
+    def _put(self, key: str, payload: bytes, encoding: str) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self.session.declare_publisher(
+                key, congestion_control=self._congestion)
+        pub.put(payload, encoding=encoding)
 
     def _drop(self, key: str, e: Exception) -> None:
         n = self.dropped.get(key, 0)
@@ -110,7 +150,7 @@ class Node:
         seq = self._seqs.get(key, 0)
         self._seqs[key] = seq + 1
         enc, payload = self.contract.encode(Stamped(schema, tick, seq, self.name, body), fmt)
-        self.session.put(key, payload, encoding=enc)
+        self._put(key, payload, enc)
 
     def query(self, suffix: str, body: Any = None, timeout: float = 10.0) -> Stamped:
         """Asks the queryable ``cmar/<robot>/<suffix>`` (e.g. ``map/path``) and returns its
@@ -132,4 +172,4 @@ class Node:
         key = self.keys.node("tick", self.name)
         body = {"node": self.name, "counts": [[k, n] for k, n in sorted(counts.items())]}
         enc, payload = self.contract.encode(Stamped("cmar.TickDone", tick, tick, self.name, body))
-        self.session.put(key, payload, encoding=enc)
+        self._put(key, payload, enc)

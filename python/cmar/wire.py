@@ -36,6 +36,8 @@ _INTS = {
     "F32": "<f", "F64": "<d",
 }
 _MIME = {"application/bincode": "bincode", "application/json": "json"}
+# The Rust codec's limit (`codec::MAX_PAYLOAD_BYTES`): a larger payload is refused unread.
+MAX_PAYLOAD_BYTES = 256 << 20
 # A sequence of numbers decodes to an `array.array` of the type code with the same size
 # (one C-speed copy, no per-element loop); numpy takes it as is (`numpy.asarray`).
 _ARRAY = {
@@ -206,6 +208,9 @@ class Contract:
         if expected is not None and schema != expected:
             raise WireError(f"{schema} where {expected} was expected")
         body_type = self._body_type(schema)
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            raise WireError(f"{schema}: {len(payload)} bytes is over the "
+                            f"{MAX_PAYLOAD_BYTES}-byte limit")
         if fmt == "json":
             try:
                 doc = json.loads(bytes(payload))

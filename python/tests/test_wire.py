@@ -191,3 +191,14 @@ def test_a_json_body_is_checked_as_serde_checks_it():
             body(schema, value)
     with pytest.raises(WireError, match="not a JSON envelope"):
         c.decode(c.encoding("cmar.TickDone", "json"), b"[" * 100_000)
+
+
+def test_a_payload_over_the_rust_codecs_limit_is_refused_unread(monkeypatch):
+    from cmar import wire
+
+    c = contract()
+    binary = (GOLDEN / "cmd_vel.bin").read_bytes()
+    monkeypatch.setattr(wire, "MAX_PAYLOAD_BYTES", len(binary) - 1)
+    for fmt in ("bincode", "json"):
+        with pytest.raises(WireError, match="byte limit"):
+            c.decode(c.encoding("cmar.CmdVel", fmt), binary)
