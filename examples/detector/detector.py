@@ -44,14 +44,18 @@ This node runs by the wall clock, outside the tick protocol (it announces no
 `TickDone`): the envelope carries the frame's tick, a per-key seq and the source
 `detector`. It declares the liveliness token `cmar/<robot>/alive/detector` once it is
 subscribed, so whoever waits for the token knows no frame is missed from then on.
+
+The session, the keys and the codec are the `cmar` package's (`cmar.node.Node`,
+`cmar.keys`, `cmar.wire`); this file owns the backend interface, the frame queue and the
+checks of a backend's answer.
 """
 
 from __future__ import annotations
 
 import argparse
+import array
 import collections
 import importlib
-import json
 import logging
 import math
 import queue
@@ -65,29 +69,33 @@ import numpy as np
 import zenoh
 
 try:
-    from cmar_pybullet import wire
-except ImportError:  # not installed: the codec from this checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "sim_bridge" / "pybullet"))
-    from cmar_pybullet import wire
+    from cmar.keys import Keys as ContractKeys
+except ImportError:  # not installed: the package from this checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "python"))
+    from cmar.keys import Keys as ContractKeys
+from cmar.node import Node, zenoh_config
+from cmar.wire import Stamped
 
 log = logging.getLogger("cmar.detector")
 
 SOURCE = "detector"
 
 
-class Keys:
-    """The keys the detector uses (`runtime/msgs/src/keys.rs`)."""
+class Keys(ContractKeys):
+    """The keys the detector uses, from the contract (`cmar.keys`)."""
 
     def __init__(self, robot: str):
-        if not robot or not all(c.isalnum() or c in "_-" for c in robot):
-            raise ValueError(f"`{robot}` is not a valid id: use letters, digits, `_` and `-` only")
-        r = f"cmar/{robot}"
-        self.frame = f"{r}/sensors/head_camera/frame"
-        self.detections = f"{r}/sensors/head_camera/detections"
+        super().__init__(robot)
+        self.frame = self.key("sensors/head_camera/frame")
+        self.detections = self.key("sensors/head_camera/detections")
         # Where a simulator publishes its ground truth when a detector, not the
         # simulator, owns `sensors/head_camera/detections`.
-        self.sim_detections = f"{r}/sim/head_camera/detections"
-        self.alive = f"{r}/alive/{SOURCE}"
+        self.sim_detections = self.key("sim/head_camera/detections")
+        self.alive = self.node("alive", SOURCE)
+
+    def suffix(self, key: str) -> str:
+        """`key` below `cmar/<robot>/`, as `cmar.node.Node` names keys."""
+        return key.removeprefix(self.root + "/")
 
 
 # --- the backend interface ---------------------------------------------------------------
@@ -103,13 +111,15 @@ class Detector:
 
     def detect(self, frame: dict):
         """`(mask or None, [detection dict, ...])` for a `CameraFrame` body (as
-        `cmar_pybullet.wire` decodes it: `rgb` bytes, `depth` and `segmentation` numpy
+        `cmar.wire` decodes it, with `rgb` bytes, `depth` and `segmentation` as numpy
         arrays, which are empty when the camera has none). See the module docstring."""
         raise NotImplementedError
 
     def inputs(self, keys: Keys) -> dict:
-        """Further keys the backend reads: `{key: (schema, handler(body))}`. Handlers run
-        on zenoh's threads, so they must be thread-safe."""
+        """Further keys the backend reads: `{key: (schema, handler(body))}`, the schema as
+        the contract names it for the key (`Detections` or `cmar.Detections`), the body
+        with its number sequences as numpy arrays. Handlers run on zenoh's threads, so
+        they must be thread-safe."""
         return {}
 
     def close(self) -> None:
@@ -252,46 +262,40 @@ def detections_message(frame: dict, detector: str, mask, detections) -> dict:
 
 
 # --- the node ------------------------------------------------------------------------------
-class DetectorNode:
-    """The zenoh side over an open session (which the caller owns and closes)."""
+def with_numpy(body: dict) -> dict:
+    """`body` with its number sequences (`array.array`, as `cmar.wire` decodes them) as
+    numpy arrays over the same memory: what backends index and reshape."""
+    for k, v in body.items():
+        if isinstance(v, array.array):
+            body[k] = np.frombuffer(v, dtype=v.typecode)
+    return body
 
-    def __init__(self, session: zenoh.Session, robot: str, detector: Detector):
-        self.keys = k = Keys(robot)
+
+class DetectorNode:
+    """The zenoh side over a `cmar.node.Node` made with `announce=False` (which the caller
+    owns and closes): it subscribes, then announces the node."""
+
+    def __init__(self, node: Node, detector: Detector):
+        self.node = node
+        self.keys = k = Keys(node.keys.robot)
         self.detector = detector
-        self.seq = 0
         self.published = 0
         self.skipped = 0
         # The newest frame only: see the module docstring.
         self._frames: queue.Queue = queue.Queue(maxsize=1)
-        self._subs = [session.declare_subscriber(k.frame, self._on_frame)]
+        node.subscribe(k.suffix(k.frame), self._on_frame)
         for key, (schema, handler) in detector.inputs(k).items():
-            self._subs.append(session.declare_subscriber(key, self._decoding(key, schema, handler)))
-        self._pub = session.declare_publisher(k.detections, congestion_control=zenoh.CongestionControl.BLOCK)
-        # Declared last: once peers see the token, every subscription above is in place.
-        self._token = session.liveliness().declare_token(k.alive)
+            want = k.schema_of(key)
+            if want is None or schema not in (want, want.removeprefix("cmar.")):
+                raise ValueError(f"backend input {key}: the contract carries {want} there, not {schema}")
+            node.subscribe(k.suffix(key), lambda msg, handler=handler: handler(with_numpy(msg.body)))
+        # Announced last: once peers see the token, every subscription above is in place.
+        node.announce()
         log.info("detector %r up on %s", detector.name, k.frame)
 
-    @staticmethod
-    def _decode(key, sample, schema):
-        try:
-            return wire.decode(str(sample.encoding), sample.payload.to_bytes(), expected=schema)
-        except wire.WireError as e:
-            log.warning("dropping payload on %s: %s", key, e)
-            return None
-
-    def _decoding(self, key, schema, handler):
-        def on_sample(sample):
-            msg = self._decode(key, sample, schema)
-            if msg is not None:
-                handler(msg["body"])
-
-        return on_sample
-
-    def _on_frame(self, sample):
-        # On a zenoh thread: decode and hand over, replacing a frame not yet taken.
-        msg = self._decode(self.keys.frame, sample, "CameraFrame")
-        if msg is None:
-            return
+    def _on_frame(self, msg: Stamped):
+        # On a zenoh thread: hand over, replacing a frame not yet taken.
+        with_numpy(msg.body)
         while True:
             try:
                 self._frames.put_nowait(msg)
@@ -310,7 +314,7 @@ class DetectorNode:
             msg = self._frames.get(timeout=timeout)
         except queue.Empty:
             return False
-        frame = msg["body"]
+        frame = msg.body
         try:
             mask, detections = self.detector.detect(frame)
             body = detections_message(frame, self.detector.name, mask, detections)
@@ -322,9 +326,7 @@ class DetectorNode:
             log.warning("frame %d: %s: %s", frame["seq"], type(e).__name__, e)
             self.skipped += 1
             return False
-        enc, data = wire.encode("Detections", msg["tick"], self.seq, SOURCE, body)
-        self._pub.put(data, encoding=enc)
-        self.seq += 1
+        self.node.publish(self.keys.suffix(self.keys.detections), body, tick=msg.tick)
         self.published += 1
         return True
 
@@ -334,64 +336,7 @@ class DetectorNode:
             self.step(0.05)
 
     def close(self) -> None:
-        for d in [self._token, self._pub, *self._subs]:
-            try:
-                d.undeclare()
-            except zenoh.ZError:
-                pass
         self.detector.close()
-
-
-def tls_section(certs: Path, identity: str) -> dict:
-    """The `transport/link/tls` section for `identity` with the `cmar certs` files in
-    `certs`, as the Rust nodes build it (`harness/src/secure.rs`): mutual
-    authentication against the deployment's CA."""
-    def file(name: str) -> str:
-        path = certs / name
-        if not path.is_file():
-            raise ValueError(f"{path} is missing (cmar certs init / cmar certs issue {identity} --dir {certs})")
-        return str(path)
-    cert, key = file(f"{identity}.pem"), file(f"{identity}.key")
-    return {
-        "root_ca_certificate": file("ca.pem"),
-        "listen_private_key": key,
-        "listen_certificate": cert,
-        "connect_private_key": key,
-        "connect_certificate": cert,
-        "enable_mtls": True,
-        "verify_name_on_connect": True,
-    }
-
-
-def usrpwd_section(certs: Path, identity: str) -> dict:
-    """The `transport/auth/usrpwd` section: `identity`'s password from `cmar certs`
-    (`NAME.password`), which the router checks beside the certificate."""
-    path = certs / f"{identity}.password"
-    if not path.is_file():
-        raise ValueError(f"{path} is missing (cmar certs issue {identity} --dir {certs} writes it)")
-    password = path.read_text().strip()
-    if not password:
-        raise ValueError(f"{path} is empty")
-    return {"user": identity, "password": password}
-
-
-def zenoh_config(connect: str | None, config_file: Path | None,
-                 certs: Path | None = None, identity: str = "robot") -> zenoh.Config:
-    """A client of the router at `connect` (as every robot node is: see
-    `config/zenoh/robot-peer.json5`), or the given config file; with `certs`, over TLS
-    and with the user/password of `identity` (a `tls/HOST:PORT` endpoint)."""
-    if config_file is not None:
-        config = zenoh.Config.from_file(str(config_file))
-    else:
-        config = zenoh.Config()
-        config.insert_json5("mode", '"client"')
-        config.insert_json5("scouting/multicast/enabled", "false")
-    if connect:
-        config.insert_json5("connect/endpoints", f'["{connect}"]')
-    if certs is not None:
-        config.insert_json5("transport/link/tls", json.dumps(tls_section(certs, identity)))
-        config.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd_section(certs, identity)))
-    return config
 
 
 def main(argv=None) -> int:
@@ -412,21 +357,29 @@ def main(argv=None) -> int:
     try:
         Keys(args.robot)
         detector = load_backend(args.backend)
-        config = zenoh_config(args.connect, args.zenoh_config, args.certs, args.identity)
-        session = zenoh.open(config)
+        config = zenoh_config(args.connect, args.certs, args.identity, config_file=args.zenoh_config)
+        # Detections are few (one per frame processed; frames are what a slow backend
+        # skips): a congested link holds one back rather than losing it.
+        node = Node(SOURCE, args.robot, config=config, announce=False, block=True)
     except (ValueError, ImportError, AttributeError, zenoh.ZError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     stopping = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopping.append(True))
-    node = DetectorNode(session, args.robot, detector)
     try:
-        node.run(lambda: bool(stopping))
-    finally:
+        detecting = DetectorNode(node, detector)
+    except ValueError as e:
         node.close()
-        session.close()
-        print(f"detector: {node.published} messages published, {node.skipped} frames skipped", file=sys.stderr)
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        detecting.run(lambda: bool(stopping))
+    finally:
+        detecting.close()
+        node.close()
+        print(f"detector: {detecting.published} messages published, {detecting.skipped} frames skipped",
+              file=sys.stderr)
     return 0
 
 

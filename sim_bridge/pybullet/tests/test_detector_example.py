@@ -1,7 +1,8 @@
 """The example detector node (`examples/detector/detector.py`) over zenoh on loopback: two
-sessions in this process, one listening and one connecting. Ground truth on the sim key
-is relayed as the frame's detections whether it arrives before or after the frame, a
-frame without ground truth is skipped, and a backend's faulty answer is refused."""
+sessions in this process, one listening and one connecting (the detector's `cmar.node.Node`).
+Ground truth on the sim key is relayed as the frame's detections whether it arrives
+before or after the frame, a frame without ground truth is skipped, a backend's faulty
+answer is refused, and the command line refuses missing certificates by name."""
 
 import importlib.util
 import queue
@@ -13,7 +14,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from cmar_pybullet import wire
+from cmar.node import Node
+from cmar.wire import Stamped, contract
 
 from conftest import REPO
 
@@ -81,9 +83,10 @@ def truth(seq, stamp):
 def net():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     sim = zenoh.open(config("listen/endpoints", endpoint))
-    robot = zenoh.open(config("connect/endpoints", endpoint))
+    robot = Node(det.SOURCE, ROBOT, config=config("connect/endpoints", endpoint),
+                 announce=False, block=True)
     relay = det.GroundTruthRelay(wait=0.5)
-    node = det.DetectorNode(robot, ROBOT, relay)
+    node = det.DetectorNode(robot, relay)
     stop = threading.Event()
     thread = threading.Thread(target=node.run, args=(stop.is_set,), daemon=True)
     thread.start()
@@ -107,7 +110,7 @@ def wait_alive(session, key, timeout=5.0):
 
 
 def put(session, key, schema, tick, seq, body):
-    enc, data = wire.encode(schema, tick, seq, "sim", body)
+    enc, data = contract().encode(Stamped(f"cmar.{schema}", tick, seq, "sim", body))
     session.put(key, data, encoding=enc)
 
 
@@ -116,7 +119,8 @@ def test_ground_truth_is_relayed_as_the_frames_detections(net):
     k = det.Keys(ROBOT)
     got = queue.Queue()
     sub = sim.declare_subscriber(
-        k.detections, lambda s: got.put(wire.decode(str(s.encoding), s.payload.to_bytes(), expected="Detections"))
+        k.detections,
+        lambda s: got.put(contract().decode(str(s.encoding), s.payload.to_bytes(), expected="cmar.Detections")),
     )
     wait_alive(sim, k.alive)
     time.sleep(0.2)  # the subscription above reaching the other session
@@ -131,8 +135,8 @@ def test_ground_truth_is_relayed_as_the_frames_detections(net):
     put(sim, k.sim_detections, "Detections", 9, 1, truth(6, 1.7))
     second = got.get(timeout=3)
     for msg, tick, seq, fseq, stamp in ((first, 7, 0, 5, 1.5), (second, 9, 1, 6, 1.7)):
-        assert (msg["tick"], msg["seq"], msg["source"]) == (tick, seq, "detector")
-        body = msg["body"]
+        assert (msg.tick, msg.seq, msg.source) == (tick, seq, "detector")
+        body = msg.body
         assert (body["seq"], body["stamp"], body["width"], body["height"]) == (fseq, stamp, 4, 3)
         assert body["detector"] == "ground-truth (relayed)"
         assert body["mask"].tolist() == [0, 1, 0, 3] * 3
@@ -156,7 +160,7 @@ def test_a_faulty_answer_is_refused_and_defaults_are_filled():
         {"id": 1, "instance": None, "category": "mug", "score": 0.5, "bbox": [0, 0, 4, 3],
          "openable": False, "open": False}
     ]
-    wire.encode("Detections", 0, 0, "detector", body)
+    contract().encode(Stamped("cmar.Detections", 0, 0, "detector", body))
     bad = [
         (None, [{"category": "mug", "score": 1.5, "bbox": [0, 0, 1, 1]}], "score"),
         (None, [{"category": "mug", "score": 0.5, "bbox": [0, 0, 5, 1]}], "outside"),
@@ -170,23 +174,11 @@ def test_a_faulty_answer_is_refused_and_defaults_are_filled():
             det.detections_message(f, "m", mask, detections)
 
 
-def test_certs_make_a_mutual_tls_client_and_a_missing_file_is_named(tmp_path):
-    for name in ("ca.pem", "robot.pem", "robot.key"):
-        (tmp_path / name).write_text("-----BEGIN-----\n")
-    (tmp_path / "robot.password").write_text("0123abcd\n")
-    tls = det.tls_section(tmp_path, "robot")
-    assert tls["enable_mtls"] is True and tls["verify_name_on_connect"] is True
-    assert tls["connect_certificate"] == str(tmp_path / "robot.pem")
-    assert tls["connect_private_key"] == str(tmp_path / "robot.key")
-    assert tls["root_ca_certificate"] == str(tmp_path / "ca.pem")
-    config = det.zenoh_config("tls/localhost:7447", None, tmp_path, "robot")
-    assert "tls/localhost:7447" in config.get_json("connect/endpoints")
-    assert "robot.key" in config.get_json("transport/link/tls/connect_private_key")
-    assert config.get_json("transport/auth/usrpwd/user") == '"robot"'
-    assert config.get_json("transport/auth/usrpwd/password") == '"0123abcd"'
-    try:
-        det.tls_section(tmp_path, "laptop")
-    except ValueError as e:
-        assert "laptop.pem is missing" in str(e) and "cmar certs issue laptop" in str(e)
-    else:
-        raise AssertionError("a missing certificate was accepted")
+def test_the_command_line_names_a_missing_certificate(tmp_path, capsys):
+    (tmp_path / "ca.pem").write_text("-----BEGIN-----\n")
+    code = det.main(["--robot", ROBOT, "--connect", "tls/localhost:7447", "--certs", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "robot.pem is missing" in err and "cmar certs issue robot" in err, err
+    assert det.main(["--robot", "no/robot"]) == 2
+    assert "not a valid id" in capsys.readouterr().err
