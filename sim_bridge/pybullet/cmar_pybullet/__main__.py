@@ -11,6 +11,7 @@ import tomllib
 from pathlib import Path
 
 import zenoh
+from cmar import node as cmar_node
 
 from .node import DEFAULT_CONSUMERS, DEFAULT_MEMBERS, DEFAULT_UPSTREAMS, BridgeNode
 from .sim import SimCore
@@ -43,13 +44,11 @@ def load_params(path: Path) -> dict:
 
 
 def zenoh_config(path: Path, endpoint: str | None) -> zenoh.Config:
+    """The node config file's settings, connected to `endpoint` when given."""
     try:
-        config = zenoh.Config.from_file(str(path))
+        return cmar_node.zenoh_config(endpoint, config_file=path)
     except zenoh.ZError as e:
         raise ParamsError(f"{path}: {e}") from e
-    if endpoint:
-        config.insert_json5("connect/endpoints", f'["{endpoint}"]')
-    return config
 
 
 def main(argv=None) -> int:

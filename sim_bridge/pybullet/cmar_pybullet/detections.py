@@ -49,7 +49,8 @@ def pixel_boxes(segmentation, width: int) -> dict[int, list[int]]:
 
 
 def ground_truth_detections(frame: dict) -> dict:
-    """The `Detections` body of a `CameraFrame` body (both as `wire` values)."""
+    """The `cmar.Detections` body of a `cmar.CameraFrame` body (both plain data, as
+    `cmar.wire` reads and writes them; the segmentation an array or a list)."""
     k = frame["intrinsics"]
     width, height = int(k["width"]), int(k["height"])
     seg = frame["segmentation"]

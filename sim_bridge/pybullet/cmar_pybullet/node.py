@@ -18,8 +18,11 @@ nodes cannot tell it from the headless `SimNode`:
 - a query from a graph member stamped with tick t is answered once tick t has run; other
   queries at once. Replies are bincode with the schema in the encoding.
 
-Callbacks only enqueue; all logic runs on the main thread (zenoh's Python callbacks run on
-zenoh's threads).
+Payloads are read and written by the contract's codec (`cmar.wire`), keys come from
+`cmar.keys`. The session is its own rather than a `cmar.node.Node`'s: the clock's owner
+declares its token after everything else, blocks rather than drops when congested, and
+decodes on the main thread. Callbacks only enqueue; all logic runs on the main thread
+(zenoh's Python callbacks run on zenoh's threads).
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ import logging
 import queue
 
 import zenoh
+from cmar.wire import Stamped, WireError, contract
 
-from . import wire
 from .sim import NODE_NAME, SimCore
 
 log = logging.getLogger("cmar.pybullet")
@@ -53,18 +56,18 @@ class Scheduler:
         self.latest = {}
         self.pending = []  # (source or None, key, stamped)
 
-    def push(self, key, msg, members):
-        src = msg["source"] if msg["source"] in members else None
-        if msg["schema"] == "TickDone":
+    def push(self, key, msg: Stamped, members):
+        src = msg.source if msg.source in members else None
+        if msg.schema == "cmar.TickDone":
             if src is not None:
-                n = sum(c for k, c in msg["body"]["counts"] if k in self.subscribed)
-                self.announced[(src, msg["tick"])] = n
-                self.latest[src] = max(self.latest.get(src, msg["tick"]), msg["tick"])
+                n = sum(c for k, c in msg.body["counts"] if k in self.subscribed)
+                self.announced[(src, msg.tick)] = n
+                self.latest[src] = max(self.latest.get(src, msg.tick), msg.tick)
             return
         if src == NODE_NAME:
             return
         if src is not None:
-            self.received[(src, msg["tick"])] = self.received.get((src, msg["tick"]), 0) + 1
+            self.received[(src, msg.tick)] = self.received.get((src, msg.tick), 0) + 1
         self.pending.append((src, key, msg))
 
     def ready(self, idle: bool) -> bool:
@@ -87,13 +90,13 @@ class Scheduler:
         for src, key, msg in self.pending:
             if src is None or src not in self.upstreams:
                 now.append((key, msg))
-            elif tick > 0 and msg["tick"] <= limit:
+            elif tick > 0 and msg.tick <= limit:
                 now.append((key, msg))
             else:
                 later.append((src, key, msg))
         self.pending = later
         # Rust orders by (tick, key, seq); key as a byte string.
-        now.sort(key=lambda km: (km[1]["tick"], km[0].encode(), km[1]["seq"]))
+        now.sort(key=lambda km: (km[1].tick, km[0].encode(), km[1].seq))
         self.next += 1
         keep = self.next - 1
         self.announced = {k: v for k, v in self.announced.items() if k[1] >= keep}
@@ -106,6 +109,7 @@ class BridgeNode:
                  consumers=DEFAULT_CONSUMERS, members=DEFAULT_MEMBERS):
         self.core = core
         self.keys = core.keys
+        self.contract = contract()
         self.members = set(members) | {NODE_NAME}
         self.consumers = list(consumers)
         self.events: queue.Queue = queue.Queue()
@@ -172,13 +176,13 @@ class BridgeNode:
         if kind == "sample":
             _, key, encoding, payload = event
             try:
-                msg = wire.decode(encoding, payload, expected=self.keys.schema_of(key))
-            except wire.WireError as e:
+                msg = self.contract.decode(encoding, payload, expected=self.keys.schema_of(key))
+            except WireError as e:
                 if self.dropped == 0:
                     log.warning("dropping payload on %s: %s (further drops are counted)", key, e)
                 self.dropped += 1
                 return
-            if msg["schema"] != "TickDone" and key not in self.keys.subscribes():
+            if msg.schema != "cmar.TickDone" and key not in self.keys.subscribes():
                 return
             self.scheduler.push(key, msg, self.members)
         elif kind == "query":
@@ -195,13 +199,14 @@ class BridgeNode:
         payload = query.payload
         if payload is not None and query.encoding is not None:
             try:
-                request = wire.decode(str(query.encoding), payload.to_bytes())
-            except wire.WireError as e:
+                expected = self.keys.request_schema(str(query.key_expr))
+                request = self.contract.decode(str(query.encoding), payload.to_bytes(), expected)
+            except (WireError, KeyError) as e:
                 query.reply_err(f"bad request on {query.key_expr}: {e}")
                 query.drop()
                 return
-            if request["source"] in self.members:
-                required = request["tick"]
+            if request.source in self.members:
+                required = request.tick
         self.pending_queries.append((query, request, required))
 
     def serve_ready_queries(self):
@@ -213,7 +218,7 @@ class BridgeNode:
             key = str(query.key_expr)
             try:
                 schema, body = self.core.on_query(key, request)
-                enc, data = wire.encode(schema, self.processed or 0, 0, NODE_NAME, body)
+                enc, data = self.contract.encode(Stamped(schema, self.processed or 0, 0, NODE_NAME, body))
                 query.reply(key, data, encoding=enc)
             except Exception as e:  # an error reply, never a dead bridge
                 log.warning("query on %s failed: %s", key, e)
@@ -225,7 +230,7 @@ class BridgeNode:
         tick, inputs = self.scheduler.take()
         for key, msg in inputs:
             try:
-                self.core.on_input(key, msg["schema"], msg["body"])
+                self.core.on_input(key, msg.schema, msg.body)
             except ValueError as e:
                 log.warning("tick %d: input on %s rejected: %s", tick, key, e)
         outputs, stop = self.core.on_tick()
@@ -233,11 +238,11 @@ class BridgeNode:
         for key, schema, body in outputs:
             seq = self.seqs.get(key, 0)
             self.seqs[key] = seq + 1
-            enc, data = wire.encode(schema, tick, seq, NODE_NAME, body)
+            enc, data = self.contract.encode(Stamped(schema, tick, seq, NODE_NAME, body))
             self._pubs[key].put(data, encoding=enc)
             counts[key] = counts.get(key, 0) + 1
         done = {"node": NODE_NAME, "counts": sorted(counts.items(), key=lambda kv: kv[0].encode())}
-        enc, data = wire.encode("TickDone", tick, tick, NODE_NAME, done)
+        enc, data = self.contract.encode(Stamped("cmar.TickDone", tick, tick, NODE_NAME, done))
         self._tick_pub.put(data, encoding=enc)
         self.processed = tick
         if stop:

@@ -214,14 +214,15 @@ class Episode:
             raise SceneError(f"episode: {e}") from e
 
     def task_request(self, step_limit: int) -> dict:
+        """The `cmar.TaskRequest` body (as `cmar.wire` reads it) that starts the search."""
         task = {"ios": "Ios", "nts": "Nts", "tr": "Tr"}.get(self.task)
         if task is None:
             raise SceneError(f"task: unknown kind {self.task!r}")
         if self.instruction is not None:
-            target = ("Instruction", self.instruction)
+            target = {"Instruction": self.instruction}
         else:
-            target = ("Category", self.target)
-        return {"task": (task, None), "target": target, "step_limit": step_limit}
+            target = {"Category": self.target}
+        return {"task": task, "target": target, "step_limit": step_limit}
 
 
 class InstanceIds:

@@ -6,7 +6,10 @@ new) followed by its ground-truth detections (`detections.py`),
 container views when an inspection shows something new, and the task request at tick 0;
 it serves `sim/control` and `sim/ground_truth` and freezes the ground truth when a
 terminal task status arrives. `on_tick` returns `(key, schema, body)` outputs in
-publication order; the zenoh shell (`node.py`) stamps and sends them.
+publication order; the zenoh shell (`node.py`) stamps and sends them. Schemas are the
+contract's names (`cmar.Odometry`) and bodies the plain data `cmar.wire` reads and
+writes (unit enum variants by name, others as `{variant: payload}`); a camera frame's
+depth and segmentation stay numpy arrays, which the codec writes in one copy.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import math
 import time
 
 import numpy as np
+from cmar.keys import Keys as ContractKeys
 
 from . import navgrid
 from .detections import ground_truth_detections
@@ -73,34 +77,32 @@ class Head:
         return before != self.now
 
 
-class Keys:
-    """The robot's keys (`keys.rs`), the ones the bridge uses."""
+class Keys(ContractKeys):
+    """The robot's keys the bridge uses, from the contract (`cmar.keys`)."""
 
     def __init__(self, robot: str):
-        if not robot or not all(c.isalnum() or c in "_-" for c in robot):
-            raise ValueError(f"`{robot}` is not a valid id: use letters, digits, `_` and `-` only")
-        r = f"cmar/{robot}"
-        self.root = r
-        self.odom = f"{r}/sensors/odom"
-        self.frame = f"{r}/sensors/head_camera/frame"
-        self.detections = f"{r}/sensors/head_camera/detections"
-        self.container_view = f"{r}/sensors/container_view"
-        self.task_request = f"{r}/task/request"
-        self.joints = f"{r}/sensors/joints"
-        self.head = f"{r}/actuation/head"
-        self.cmd_vel = f"{r}/actuation/cmd_vel"
-        self.articulate = f"{r}/actuation/articulate"
-        self.task_status = f"{r}/task/status"
-        self.sim_control = f"{r}/sim/control"
-        self.ground_truth = f"{r}/sim/ground_truth"
-        self.tick_all = f"{r}/tick/*"
-        self.alive_all = f"{r}/alive/*"
+        super().__init__(robot)
+        key = self.key
+        self.odom = key("sensors/odom")
+        self.frame = key("sensors/head_camera/frame")
+        self.detections = key("sensors/head_camera/detections")
+        self.container_view = key("sensors/container_view")
+        self.task_request = key("task/request")
+        self.joints = key("sensors/joints")
+        self.head = key("actuation/head")
+        self.cmd_vel = key("actuation/cmd_vel")
+        self.articulate = key("actuation/articulate")
+        self.task_status = key("task/status")
+        self.sim_control = key("sim/control")
+        self.ground_truth = key("sim/ground_truth")
+        self.tick_all = f"{self.root}/tick/*"
+        self.alive_all = f"{self.root}/alive/*"
 
     def tick(self, node):
-        return f"{self.root}/tick/{node}"
+        return self.node("tick", node)
 
     def alive(self, node):
-        return f"{self.root}/alive/{node}"
+        return self.node("alive", node)
 
     def subscribes(self):
         return [self.cmd_vel, self.articulate, self.head, self.task_status]
@@ -108,19 +110,9 @@ class Keys:
     def publishes(self):
         return [self.joints, self.odom, self.frame, self.detections, self.container_view, self.task_request]
 
-    def schema_of(self, key):
-        return {
-            self.joints: "JointState",
-            self.head: "HeadCommand",
-            self.odom: "Odometry",
-            self.frame: "CameraFrame",
-            self.detections: "Detections",
-            self.container_view: "ContainerView",
-            self.task_request: "TaskRequest",
-            self.cmd_vel: "CmdVel",
-            self.articulate: "Articulate",
-            self.task_status: "TaskStatus",
-        }.get(key) or ("TickDone" if key.startswith(f"{self.root}/tick/") else None)
+    def request_schema(self, key):
+        """The request schema of the queryable `key` (None: no payload), or KeyError."""
+        return self.contract.queries[key.removeprefix(self.root + "/")][0]
 
 
 class Run:
@@ -190,11 +182,11 @@ class Run:
                 "instance": w.ids.object(c),
                 "category": w.scene.objects[c].category,
                 "bbox": w.scene.objects[c].aabb(),
-                "relation": (rel, None),
+                "relation": rel,
             }
             for c, rel in children
         ]
-        shown = (opened, tuple((o["instance"], o["relation"][0]) for o in objects))
+        shown = (opened, tuple((o["instance"], o["relation"]) for o in objects))
         return shown, objects
 
     def inspect(self, i, stamp, out):
@@ -266,21 +258,21 @@ class SimCore:
     # --- node callbacks --------------------------------------------------------------
     def on_input(self, key: str, schema: str, body) -> None:
         k = self.keys
-        if key == k.cmd_vel and schema == "CmdVel":
+        if key == k.cmd_vel and schema == "cmar.CmdVel":
             if not (math.isfinite(body["linear"]) and math.isfinite(body["angular"])):
                 raise ValueError(f"cmd_vel must be finite, got {body}")
             if self.run is not None:
                 self.run.cmd = body
-        elif key == k.head and schema == "HeadCommand":
+        elif key == k.head and schema == "cmar.HeadCommand":
             if not all(math.isfinite(body[j]) for j in ("pan", "tilt", "torso")):
                 raise ValueError(f"head command must be finite, got {body}")
             if self.run is not None:
                 self.run.head_cmd = body
-        elif key == k.articulate and schema == "Articulate":
+        elif key == k.articulate and schema == "cmar.Articulate":
             if self.run is not None:
-                self.run.articulate.append((body["instance"], body["action"][0]))
-        elif key == k.task_status and schema == "TaskStatus":
-            if body["state"][0] != "Running":
+                self.run.articulate.append((body["instance"], body["action"]))
+        elif key == k.task_status and schema == "cmar.TaskStatus":
+            if body["state"] != "Running":
                 self.finish()
         else:
             raise ValueError(f"unexpected {schema} on `{key}`")
@@ -331,10 +323,10 @@ class SimCore:
             run.physics.fetch.set_joint("head_tilt_joint", joints["tilt"])
             run.physics.fetch.set_joint("torso_lift_joint", joints["torso"])
         x, y, yaw = w.pose
-        out.append((k.odom, "Odometry", {"stamp": stamp, "pose": {"x": x, "y": y, "yaw": yaw}, "linear": w.linear, "angular": w.angular}))
+        out.append((k.odom, "cmar.Odometry", {"stamp": stamp, "pose": {"x": x, "y": y, "yaw": yaw}, "linear": w.linear, "angular": w.angular}))
         if tick == 0:
-            out.append((k.task_request, "TaskRequest", run.task_request))
-        out.append((k.joints, "JointState", {"stamp": stamp, **joints}))
+            out.append((k.task_request, "cmar.TaskRequest", run.task_request))
+        out.append((k.joints, "cmar.JointState", {"stamp": stamp, **joints}))
         last = run.last_frame
         due = (
             last is None
@@ -358,18 +350,18 @@ class SimCore:
                 e = w.ids.entity(iid)
                 if e is not None and e[0] == "object":
                     w.seen.add(e[1])
-            out.append((k.frame, "CameraFrame", frame))
+            out.append((k.frame, "cmar.CameraFrame", frame))
             # Every frame has its ground truth next to it, in the same tick (so TickDone
             # counts both keys), as the headless sim publishes it: perception reads
             # objects from detections whichever the camera.
-            out.append((k.detections, "Detections", ground_truth_detections(frame)))
+            out.append((k.detections, "cmar.Detections", ground_truth_detections(frame)))
         if w.is_stopped():
             facing = math.radians(REACH_FACING_DEG)
             for i, o in enumerate(w.scene.objects):
                 if o.kind != "movable" and w.has_reached(i, facing):
                     run.inspect(i, stamp, views)
         for v in views:
-            out.append((k.container_view, "ContainerView", v))
+            out.append((k.container_view, "cmar.ContainerView", v))
         run.ticks += 1
         stop = False
         if run.ticks >= params["sim"]["max_ticks"]:
@@ -378,25 +370,25 @@ class SimCore:
         return out, stop
 
     def on_query(self, key: str, request):
-        """Returns `(schema, body)` of the reply; raises ValueError for an error reply."""
+        """Returns `(schema, body)` of the reply to `request` (a `cmar.wire.Stamped` or
+        None); raises ValueError for an error reply."""
         k = self.keys
         if key == k.sim_control:
-            if request is None or request["schema"] != "SimControl":
-                raise ValueError(f"`{key}` needs a SimControl request")
-            name, payload = request["body"]
-            if name == "Reset":
+            if request is None or request.schema != "cmar.SimControl":
+                raise ValueError(f"`{key}` needs a cmar.SimControl request")
+            if isinstance(request.body, dict) and "Reset" in request.body:
                 try:
-                    self.reset(Episode.from_json(payload["episode_json"]))
+                    self.reset(Episode.from_json(request.body["Reset"]["episode_json"]))
                 except (SceneError, RuntimeError) as e:
-                    return "SimReply", ("Error", str(e))
-                return "SimReply", ("Ok", None)
+                    return "cmar.SimReply", {"Error": str(e)}
+                return "cmar.SimReply", "Ok"
             self.finish()
-            return "SimReply", ("Ok", None)
+            return "cmar.SimReply", "Ok"
         if key == k.ground_truth:
             gt = self.ground_truth()
             if gt is None:
                 raise ValueError("no episode has been started")
-            return "GroundTruth", gt
+            return "cmar.GroundTruth", gt
         raise ValueError(f"no queryable on `{key}`")
 
 

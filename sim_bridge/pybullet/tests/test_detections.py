@@ -5,7 +5,8 @@ that the bridge publishes them with every camera frame it renders."""
 import numpy as np
 import pytest
 
-from cmar_pybullet import wire
+from cmar.wire import Stamped, contract
+
 from cmar_pybullet.detections import ground_truth_detections, pixel_boxes
 from cmar_pybullet.sim import SimCore
 
@@ -93,8 +94,8 @@ def test_no_pixels_no_detections_and_the_message_encodes():
     d = ground_truth_detections(empty)
     assert len(d["mask"]) == 0 and d["detections"] == []
     d = ground_truth_detections(frame_of(SEG, LABELS))
-    enc, data = wire.encode("Detections", 3, 0, "sim", d)
-    back = wire.decode(enc, data, expected="Detections")["body"]
+    enc, data = contract().encode(Stamped("cmar.Detections", 3, 0, "sim", d))
+    back = contract().decode(enc, data, expected="cmar.Detections").body
     assert back["mask"].tolist() == SEG.ravel().tolist()
     assert back["detections"] == d["detections"]
 
@@ -104,7 +105,7 @@ def test_the_bridge_publishes_ground_truth_with_every_frame(params, house):
     c.reset(episode(house, 4.8, 5.6, 0.0))
     try:
         k = c.keys
-        assert k.detections in k.publishes() and k.schema_of(k.detections) == "Detections"
+        assert k.detections in k.publishes() and k.schema_of(k.detections) == "cmar.Detections"
         pairs = 0
         for tick in range(10):
             # Turning on the spot: the 10° that render the next frame take 7 ticks from rest.
@@ -116,13 +117,13 @@ def test_the_bridge_publishes_ground_truth_with_every_frame(params, house):
                 if key != k.frame:
                     continue
                 key2, schema2, det = out[i + 1]
-                assert (key2, schema2) == (k.detections, "Detections")
+                assert (key2, schema2) == (k.detections, "cmar.Detections")
                 assert det["mask"] is body["segmentation"]
                 assert det["detections"] == ground_truth_detections(body)["detections"]
                 assert det["seq"] == body["seq"] and det["stamp"] == body["stamp"]
                 categories = {x["category"] for x in det["detections"]}
                 assert categories and not categories & {"wall", "floor"}
-                wire.encode("Detections", tick, pairs, "sim", det)
+                contract().encode(Stamped("cmar.Detections", tick, pairs, "sim", det))
                 pairs += 1
         assert pairs >= 2
     finally:

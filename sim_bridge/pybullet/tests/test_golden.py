@@ -1,15 +1,16 @@
-"""Golden bytes: the Python codec writes exactly the bytes the Rust codec wrote into
-`tests/golden/` (by `cargo test --test golden_bytes`), and reads them back to the same
-values, in bincode and in JSON. The values below mirror `golden()` in that Rust test."""
+"""Golden bytes: the bridge's values, as it builds them (numpy depth and segmentation),
+go through the `cmar` package's codec to exactly the bytes the Rust codec wrote into
+`tests/golden/` (by `cargo test --test golden_bytes`), and read back to the same values,
+in bincode and in JSON. The values below mirror `golden()` in that Rust test."""
 
+import array
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-from cmar_pybullet import wire
+from cmar.wire import Stamped, WireError, contract
 
 GOLDEN = Path(__file__).resolve().parents[3] / "tests" / "golden"
 
@@ -76,7 +77,7 @@ CASES = [
                     "instance": 10,
                     "category": "spoon",
                     "bbox": {"min": [0.26, 1.28, 0.69], "max": [0.44, 1.32, 0.71]},
-                    "relation": ("Inside", None),
+                    "relation": "Inside",
                 }
             ],
         },
@@ -87,7 +88,7 @@ CASES = [
         0,
         0,
         "sim",
-        {"task": ("Ios", None), "target": ("Category", "toothbrush"), "step_limit": 50},
+        {"task": "Ios", "target": {"Category": "toothbrush"}, "step_limit": 50},
     ),
     (
         "tick_done",
@@ -103,14 +104,14 @@ CASES = [
     ("head_command", "HeadCommand", 12, 2, "actuation", {"pan": 0.25, "tilt": -0.35, "torso": 0.125}),
     ("joint_state", "JointState", 12, 9, "sim", {"stamp": 1.2, "pan": 0.25, "tilt": 0.5, "torso": 0.0625}),
     ("cmd_vel", "CmdVel", 11, 4, "actuation", {"linear": 0.5, "angular": -1.25}),
-    ("articulate", "Articulate", 20, 1, "actuation", {"instance": 40, "action": ("Open", None)}),
+    ("articulate", "Articulate", 20, 1, "actuation", {"instance": 40, "action": "Open"}),
     (
         "task_status_done",
         "TaskStatus",
         30,
         2,
         "reasoning",
-        {"state": ("Done", {"instance": 40}), "steps": 11, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0},
+        {"state": {"Done": {"instance": 40}}, "steps": 11, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0},
     ),
     (
         "task_status_failed",
@@ -118,10 +119,10 @@ CASES = [
         31,
         3,
         "reasoning",
-        {"state": ("Failed", "step limit"), "steps": 50, "reasoner_calls": 2, "tokens": 1234, "fallbacks": 1},
+        {"state": {"Failed": "step limit"}, "steps": 50, "reasoner_calls": 2, "tokens": 1234, "fallbacks": 1},
     ),
-    ("sim_control_reset", "SimControl", 0, 0, "supervisor", ("Reset", {"episode_json": '{"seed": 2}'})),
-    ("sim_reply_error", "SimReply", 3, 0, "sim", ("Error", "start: the robot's footprint collides")),
+    ("sim_control_reset", "SimControl", 0, 0, "supervisor", {"Reset": {"episode_json": '{"seed": 2}'}}),
+    ("sim_reply_error", "SimReply", 3, 0, "sim", {"Error": "start: the robot's footprint collides"}),
     (
         "ground_truth",
         "GroundTruth",
@@ -145,8 +146,8 @@ CASES = [
 
 
 def normalise(v):
-    """Comparable form: numpy arrays as lists, tuples as lists."""
-    if isinstance(v, np.ndarray):
+    """Comparable form: numpy arrays and number arrays as lists, tuples as lists."""
+    if isinstance(v, (np.ndarray, array.array)):
         return v.tolist()
     if isinstance(v, dict):
         return {k: normalise(x) for k, x in v.items()}
@@ -155,43 +156,50 @@ def normalise(v):
     return v
 
 
+C = contract()
+
+
+def stamped(schema, tick, seq, source, body):
+    return Stamped(f"cmar.{schema}", tick, seq, source, body)
+
+
 @pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
 def test_python_bincode_is_byte_identical_to_rust(name, schema, tick, seq, source, body):
     golden = (GOLDEN / f"{name}.bin").read_bytes()
-    enc, payload = wire.encode(schema, tick, seq, source, body)
+    enc, payload = C.encode(stamped(schema, tick, seq, source, body))
     # Contract 2: CONTRACT_VERSION of runtime/msgs/src/keys.rs.
     assert enc == f"application/bincode;cmar.{schema}/2"
     assert payload == golden, f"{name}: python wrote {len(payload)} bytes, rust {len(golden)}"
-    back = wire.decode(enc, golden, expected=schema)
-    assert (back["tick"], back["seq"], back["source"]) == (tick, seq, source)
-    assert normalise(back["body"]) == normalise(body)
+    back = C.decode(enc, golden, expected=f"cmar.{schema}")
+    assert (back.tick, back.seq, back.source) == (tick, seq, source)
+    assert normalise(back.body) == normalise(body)
 
 
 @pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
 def test_python_json_matches_rust_json(name, schema, tick, seq, source, body):
     golden = (GOLDEN / f"{name}.json").read_bytes()
-    enc = wire.encoding_string(schema, "json")
-    back = wire.decode(enc, golden, expected=schema)
-    assert normalise(back["body"]) == normalise(body)
+    enc = C.encoding(f"cmar.{schema}", "json")
+    back = C.decode(enc, golden, expected=f"cmar.{schema}")
+    assert normalise(back.body) == normalise(body)
     # The same document (f32 digits aside, which serde prints as the shortest f32).
-    _, mine = wire.encode(schema, tick, seq, source, body, fmt="json")
-    assert normalise(wire.decode(enc, mine)["body"]) == normalise(back["body"])
+    _, mine = C.encode(stamped(schema, tick, seq, source, body), "json")
+    assert normalise(C.decode(enc, mine).body) == normalise(back.body)
     if schema != "CameraFrame":
         assert json.loads(mine) == json.loads(golden)
 
 
 def test_bad_payloads_are_refused():
-    enc, payload = wire.encode("CmdVel", 1, 0, "actuation", {"linear": 0.0, "angular": 0.0})
-    with pytest.raises(wire.WireError):
-        wire.decode(enc, payload + b"\x00")
-    with pytest.raises(wire.WireError):
-        wire.decode(enc, payload[:-1])
-    with pytest.raises(wire.WireError):
-        wire.decode(enc, payload, expected="Articulate")
-    with pytest.raises(wire.WireError):
-        wire.decode("application/bincode;cmar.CmdVel/9", payload)
-    with pytest.raises(wire.WireError):
-        wire.decode("text/plain", payload)
+    enc, payload = C.encode(stamped("CmdVel", 1, 0, "actuation", {"linear": 0.0, "angular": 0.0}))
+    with pytest.raises(WireError):
+        C.decode(enc, payload + b"\x00")
+    with pytest.raises(WireError):
+        C.decode(enc, payload[:-1])
+    with pytest.raises(WireError):
+        C.decode(enc, payload, expected="cmar.Articulate")
+    with pytest.raises(WireError):
+        C.decode("application/bincode;cmar.CmdVel/9", payload)
+    with pytest.raises(WireError):
+        C.decode("text/plain", payload)
 
 
 @pytest.mark.parametrize("name,schema,tick,seq,source,body", CASES, ids=[c[0] for c in CASES])
@@ -201,32 +209,33 @@ def test_forged_lengths_and_random_bytes_are_refused_not_allocated(name, schema,
     import random
 
     golden = (GOLDEN / f"{name}.bin").read_bytes()
-    enc = wire.encoding_string(schema)
+    schema = f"cmar.{schema}"
+    enc = C.encoding(schema)
     for i in range(0, len(golden) - 7):
         for forged in (2**64 - 1, len(golden) - i + 1):
             b = bytearray(golden)
             b[i : i + 8] = forged.to_bytes(8, "little")
             try:
-                wire.decode(enc, bytes(b), expected=schema)
-            except wire.WireError:
+                C.decode(enc, bytes(b), expected=schema)
+            except WireError:
                 pass
     b = bytearray(golden)
     b[16:24] = (2**64 - 1).to_bytes(8, "little")
-    with pytest.raises(wire.WireError, match="more than the"):
-        wire.decode(enc, bytes(b), expected=schema)
+    with pytest.raises(WireError, match="more than the"):
+        C.decode(enc, bytes(b), expected=schema)
     for n in range(len(golden)):
-        with pytest.raises(wire.WireError):
-            wire.decode(enc, golden[:n], expected=schema)
+        with pytest.raises(WireError):
+            C.decode(enc, golden[:n], expected=schema)
     rng = random.Random(3)
     for _ in range(200):
         junk = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 600)))
         for fmt in ("bincode", "json"):
             try:
-                wire.decode(wire.encoding_string(schema, fmt), junk, expected=schema)
-            except wire.WireError:
+                C.decode(C.encoding(schema, fmt), junk, expected=schema)
+            except WireError:
                 pass
 
 
 def test_deep_json_is_refused():
-    with pytest.raises(wire.WireError):
-        wire.decode(wire.encoding_string("TickDone", "json"), b"[" * 100_000)
+    with pytest.raises(WireError):
+        C.decode(C.encoding("cmar.TickDone", "json"), b"[" * 100_000)

@@ -12,7 +12,8 @@ import time
 import pytest
 import zenoh
 
-from cmar_pybullet import wire
+from cmar.wire import Stamped, contract
+
 from cmar_pybullet.node import BridgeNode
 from cmar_pybullet.sim import SimCore
 
@@ -54,10 +55,13 @@ def net(params):
     router.close()
 
 
+C = contract()
+
+
 def collect(peer, key):
     q = queue.Queue()
     sub = peer.declare_subscriber(
-        key, lambda s: q.put((str(s.key_expr), wire.decode(str(s.encoding), s.payload.to_bytes())))
+        key, lambda s: q.put((str(s.key_expr), C.decode(str(s.encoding), s.payload.to_bytes())))
     )
     return sub, q
 
@@ -73,18 +77,18 @@ def drain(q, timeout):
 
 
 def put(peer, key, schema, tick, seq, body, fmt="bincode"):
-    enc, data = wire.encode(schema, tick, seq, "actuation", body, fmt=fmt)
+    enc, data = C.encode(Stamped(schema, tick, seq, "actuation", body), fmt)
     peer.put(key, data, encoding=enc)
 
 
 def query(peer, key, schema=None, body=None):
     kw = {}
     if schema is not None:
-        enc, data = wire.encode(schema, 0, 0, "supervisor", body)
+        enc, data = C.encode(Stamped(schema, 0, 0, "supervisor", body))
         kw = {"payload": data, "encoding": enc}
     for reply in peer.get(key, timeout=20.0, **kw):
         assert reply.ok is not None, reply.err.payload.to_string()
-        return wire.decode(str(reply.ok.encoding), reply.ok.payload.to_bytes())
+        return C.decode(str(reply.ok.encoding), reply.ok.payload.to_bytes())
     raise AssertionError(f"no reply on {key}")
 
 
@@ -95,7 +99,7 @@ def test_the_tick_protocol_matches_the_zenoh_executor(net, house):
     ep = {"scene": house, "start": {"x": 4.8, "y": 5.6, "yaw": 0.0}, "target": "toothbrush", "seed": 0, "task": "ios"}
     replies = []
     reset = threading.Thread(target=lambda: replies.append(
-        query(peer, k.sim_control, "SimControl", ("Reset", {"episode_json": json.dumps(ep)}))))
+        query(peer, k.sim_control, "cmar.SimControl", {"Reset": {"episode_json": json.dumps(ep)}})))
     reset.start()
     # As a source, the bridge does nothing (not even serve the reset) before its
     # consumers are alive: none of them may miss tick 0.
@@ -103,35 +107,35 @@ def test_the_tick_protocol_matches_the_zenoh_executor(net, house):
     assert replies == []
     token = peer.liveliness().declare_token(k.alive("actuation"))
     reset.join(timeout=20)
-    assert replies and replies[0]["body"] == ("Ok", None)
+    assert replies and replies[0].body == "Ok"
     tick0 = drain(got, 2.0)
     keys = [key for key, _ in tick0]
     assert keys[-1] == k.tick("sim"), keys
     done = tick0[-1][1]
-    assert done["tick"] == 0 and done["seq"] == 0 and done["body"]["node"] == "sim"
-    counts = dict(done["body"]["counts"])
+    assert done.tick == 0 and done.seq == 0 and done.body["node"] == "sim"
+    counts = dict(done.body["counts"])
     assert counts == {k.frame: 1, k.detections: 1, k.odom: 1, k.task_request: 1, k.joints: 1}
-    assert list(done["body"]["counts"]) == sorted(done["body"]["counts"])
-    assert all(m["tick"] == 0 and m["source"] == "sim" for _, m in tick0)
+    assert list(done.body["counts"]) == sorted(done.body["counts"])
+    assert all(m.tick == 0 and m.source == "sim" for _, m in tick0)
     # Tick 1 waits for actuation's TickDone(0) and the cmd_vel it counts, in any order.
-    put(peer, k.tick("actuation"), "TickDone", 0, 0, {"node": "actuation", "counts": [(k.cmd_vel, 1)]})
-    assert not any(m["source"] == "sim" for _, m in drain(got, 0.3))
-    put(peer, k.cmd_vel, "CmdVel", 0, 0, {"linear": 1.0, "angular": 0.0})
-    tick1 = [m for key, m in drain(got, 1.0) if m["source"] == "sim"]
-    odom = [m for m in tick1 if m["schema"] == "Odometry"]
-    assert [m["tick"] for m in odom] == [1] and odom[0]["seq"] == 1
-    assert odom[0]["body"]["linear"] == pytest.approx(0.035)  # 0.35 m/s² for 0.1 s
+    put(peer, k.tick("actuation"), "cmar.TickDone", 0, 0, {"node": "actuation", "counts": [(k.cmd_vel, 1)]})
+    assert not any(m.source == "sim" for _, m in drain(got, 0.3))
+    put(peer, k.cmd_vel, "cmar.CmdVel", 0, 0, {"linear": 1.0, "angular": 0.0})
+    tick1 = [m for key, m in drain(got, 1.0) if m.source == "sim"]
+    odom = [m for m in tick1 if m.schema == "cmar.Odometry"]
+    assert [m.tick for m in odom] == [1] and odom[0].seq == 1
+    assert odom[0].body["linear"] == pytest.approx(0.035)  # 0.35 m/s² for 0.1 s
     # JSON inputs are accepted too (as a non-Rust peer would send them).
-    put(peer, k.cmd_vel, "CmdVel", 1, 1, {"linear": 1.0, "angular": 0.0}, fmt="json")
-    put(peer, k.tick("actuation"), "TickDone", 1, 1, {"node": "actuation", "counts": [(k.cmd_vel, 1)]}, fmt="json")
-    odom2 = [m for key, m in drain(got, 1.0) if m["source"] == "sim" and m["schema"] == "Odometry"]
-    assert [m["tick"] for m in odom2] == [2]
-    assert odom2[0]["body"]["linear"] == pytest.approx(0.07)
+    put(peer, k.cmd_vel, "cmar.CmdVel", 1, 1, {"linear": 1.0, "angular": 0.0}, fmt="json")
+    put(peer, k.tick("actuation"), "cmar.TickDone", 1, 1, {"node": "actuation", "counts": [(k.cmd_vel, 1)]}, fmt="json")
+    odom2 = [m for key, m in drain(got, 1.0) if m.source == "sim" and m.schema == "cmar.Odometry"]
+    assert [m.tick for m in odom2] == [2]
+    assert odom2[0].body["linear"] == pytest.approx(0.07)
     gt = query(peer, k.ground_truth)
-    assert gt["schema"] == "GroundTruth" and gt["body"]["tick"] == 2 and not gt["body"]["finished"]
-    assert gt["body"]["distance_travelled"] == pytest.approx(0.0105, abs=1e-3)
-    stop = query(peer, k.sim_control, "SimControl", ("Stop", None))
-    assert stop["body"] == ("Ok", None)
-    assert query(peer, k.ground_truth)["body"]["finished"]
+    assert gt.schema == "cmar.GroundTruth" and gt.body["tick"] == 2 and not gt.body["finished"]
+    assert gt.body["distance_travelled"] == pytest.approx(0.0105, abs=1e-3)
+    stop = query(peer, k.sim_control, "cmar.SimControl", "Stop")
+    assert stop.body == "Ok"
+    assert query(peer, k.ground_truth).body["finished"]
     token.undeclare()
     sub.undeclare()

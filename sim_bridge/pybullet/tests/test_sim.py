@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
+from cmar.wire import Stamped
 
 from cmar_pybullet.sim import SimCore, seen_instances
 from cmar_pybullet import navgrid
@@ -48,8 +49,8 @@ def test_tick_zero_publishes_odometry_the_task_request_and_a_frame(core, params)
     got = outputs_by_schema(out)
     assert not stop
     assert [k for k, _, _ in out][:2] == [core.keys.odom, core.keys.task_request]
-    assert got["TaskRequest"][0]["target"] == ("Category", "toothbrush")
-    frame = got["CameraFrame"][0]
+    assert got["cmar.TaskRequest"][0]["target"] == {"Category": "toothbrush"}
+    frame = got["cmar.CameraFrame"][0]
     w, h = params["camera"]["width"], params["camera"]["height"]
     assert frame["intrinsics"]["width"] == w and frame["intrinsics"]["height"] == h
     assert len(frame["rgb"]) == 3 * w * h and frame["depth"].shape == (w * h,)
@@ -71,7 +72,7 @@ def test_depth_is_metric_along_the_optical_axis(params, house):
     # Facing the hallway's east wall (x = 12.0, thickness 0.1 -> face at 11.95), 1.5 m off.
     c.reset(episode(house, 10.3, 5.6, 0.0))
     out, _ = c.on_tick()
-    frame = outputs_by_schema(out)["CameraFrame"][0]
+    frame = outputs_by_schema(out)["cmar.CameraFrame"][0]
     w, h = params["camera"]["width"], params["camera"]["height"]
     cam_x = frame["camera_pose"]["translation"][0]
     tilt = math.radians(params["camera"]["tilt_deg"])
@@ -87,7 +88,7 @@ def test_pixels_are_sampled_at_their_centres_as_the_intrinsics_say(core, params)
     # flat floor the depth of row v is h / (sin(tilt) + y cos(tilt)), y = (v + 0.5 - cy) / fy:
     # half a pixel off would be ~7 mm at the bottom row.
     out, _ = core.on_tick()
-    frame = outputs_by_schema(out)["CameraFrame"][0]
+    frame = outputs_by_schema(out)["cmar.CameraFrame"][0]
     w, h = params["camera"]["width"], params["camera"]["height"]
     k = frame["intrinsics"]
     seg = frame["segmentation"].reshape(h, w)
@@ -107,22 +108,22 @@ def test_the_drive_obeys_the_fetch_limits_and_stops_at_walls(core, params):
     f, dt = params["fetch"], params["sim"]["dt"]
     speeds = []
     for _ in range(40):
-        core.on_input(core.keys.cmd_vel, "CmdVel", {"linear": 5.0, "angular": 0.0})
+        core.on_input(core.keys.cmd_vel, "cmar.CmdVel", {"linear": 5.0, "angular": 0.0})
         out, _ = core.on_tick()
-        speeds.append(outputs_by_schema(out)["Odometry"][0]["linear"])
+        speeds.append(outputs_by_schema(out)["cmar.Odometry"][0]["linear"])
     # Slewed within the acceleration limit, clamped to max speed.
     assert speeds[0] == pytest.approx(f["accel_linear"] * dt)
     assert all(b - a <= f["accel_linear"] * dt + 1e-9 for a, b in zip(speeds, speeds[1:]))
     assert max(speeds) <= f["max_linear"] + 1e-9
     # A missing command is a stop (the bridge never replays a stale command).
     out, _ = core.on_tick()
-    assert outputs_by_schema(out)["Odometry"][0]["linear"] < speeds[-1]
+    assert outputs_by_schema(out)["cmar.Odometry"][0]["linear"] < speeds[-1]
     # Drive into the hallway's north wall (y = 6.2): refused by pybullet's contacts.
     c2 = SimCore(params)
     c2.reset(episode(house_dict(), 4.8, 5.6, math.pi / 2))
     c2.on_tick()
     for _ in range(40):
-        c2.on_input(c2.keys.cmd_vel, "CmdVel", {"linear": 1.0, "angular": 0.0})
+        c2.on_input(c2.keys.cmd_vel, "cmar.CmdVel", {"linear": 1.0, "angular": 0.0})
         c2.on_tick()
     w = c2.run.world
     assert w.collisions > 0
@@ -147,22 +148,22 @@ def test_opening_a_drawer_drives_its_joint_and_shows_its_contents(params, house)
     spoon = sc.object_index("spoon")
     iid = c.run.world.ids.object(drawer)
     body, travel = c.run.physics.object_bodies[drawer]
-    c.on_input(c.keys.articulate, "Articulate", {"instance": iid, "action": ("Open", None)})
+    c.on_input(c.keys.articulate, "cmar.Articulate", {"instance": iid, "action": "Open"})
     out, _ = c.on_tick()
     got = outputs_by_schema(out)
     q = p.getJointState(body, 0, physicsClientId=c.run.physics.client)[0]
     assert q == pytest.approx(travel) and travel > 0.3
-    view = got["ContainerView"][0]
+    view = got["cmar.ContainerView"][0]
     assert view["container"] == iid and view["opened"]
     assert [o["instance"] for o in view["objects"]] == [c.run.world.ids.object(spoon)]
     # The open drawer is a new geometry: a frame is rendered at once, and the spoon rode
     # out on the tray where the camera sees it.
-    frame = got["CameraFrame"][0]
+    frame = got["cmar.CameraFrame"][0]
     assert c.run.world.ids.object(spoon) in set(frame["segmentation"].tolist())
     gt = c.ground_truth()
     assert gt["object_interactions"] == 1 and "spoon" in gt["seen"] and gt["opened"] == ["kitchen_drawer_1"]
     # Opening again is refused (already open) and does not count.
-    c.on_input(c.keys.articulate, "Articulate", {"instance": iid, "action": ("Open", None)})
+    c.on_input(c.keys.articulate, "cmar.Articulate", {"instance": iid, "action": "Open"})
     c.on_tick()
     assert c.ground_truth()["object_interactions"] == 1
     c.close()
@@ -178,7 +179,7 @@ def test_doors_are_revolute_and_an_open_door_lies_against_its_wall(params, house
     assert p.getJointInfo(body, 0, physicsClientId=c.run.physics.client)[2] == p.JOINT_REVOLUTE
     # Closed: the base cannot pass; opened through articulate: it can.
     assert c.run.physics.collides_at((6.5, 6.2, math.pi / 2))
-    c.on_input(c.keys.articulate, "Articulate", {"instance": c.run.world.ids.door(j), "action": ("Open", None)})
+    c.on_input(c.keys.articulate, "cmar.Articulate", {"instance": c.run.world.ids.door(j), "action": "Open"})
     c.on_tick()
     assert c.run.world.door_open[j]
     assert p.getJointState(body, 0, physicsClientId=c.run.physics.client)[0] == pytest.approx(math.pi)
@@ -195,7 +196,7 @@ def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, 
     c.reset(episode(house, 2.5, 6.7, -math.pi / 2, target="remote"))
     c.on_tick()
     j = [d["id"] for d in c.run.world.scene.doors].index("door_bedroom")
-    c.on_input(c.keys.articulate, "Articulate", {"instance": c.run.world.ids.door(j), "action": ("Open", None)})
+    c.on_input(c.keys.articulate, "cmar.Articulate", {"instance": c.run.world.ids.door(j), "action": "Open"})
     c.on_tick()
     assert c.run.world.door_open[j]
     pinned = (2.2085727, 6.5051758, -0.9905706)
@@ -205,11 +206,11 @@ def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, 
     physics.fetch.place(pinned)
     # Forward (towards the door's end) stays refused; backing away is allowed.
     for _ in range(10):
-        c.on_input(c.keys.cmd_vel, "CmdVel", {"linear": 0.3, "angular": 0.0})
+        c.on_input(c.keys.cmd_vel, "cmar.CmdVel", {"linear": 0.3, "angular": 0.0})
         c.on_tick()
     assert c.run.world.pose[:2] == pinned[:2]
     for _ in range(20):
-        c.on_input(c.keys.cmd_vel, "CmdVel", {"linear": -0.3, "angular": 0.0})
+        c.on_input(c.keys.cmd_vel, "cmar.CmdVel", {"linear": -0.3, "angular": 0.0})
         c.on_tick()
     x, y, _ = c.run.world.pose
     assert math.hypot(x - pinned[0], y - pinned[1]) > 0.05
@@ -219,8 +220,8 @@ def test_a_base_turned_into_the_margin_of_an_opened_door_can_drive_away(params, 
 
 def test_a_terminal_status_freezes_the_ground_truth_and_stops_ticking(core):
     core.on_tick()
-    core.on_input(core.keys.task_status, "TaskStatus",
-                  {"state": ("Failed", "gave up"), "steps": 3, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0})
+    core.on_input(core.keys.task_status, "cmar.TaskStatus",
+                  {"state": {"Failed": "gave up"}, "steps": 3, "reasoner_calls": 0, "tokens": 0, "fallbacks": 0})
     gt = core.ground_truth()
     assert gt["finished"] and core.is_idle()
     out, _ = core.on_tick()
@@ -232,8 +233,9 @@ def test_a_start_in_collision_and_a_bad_episode_are_refused(params, house):
     c = SimCore(params)
     with pytest.raises(SceneError):
         c.reset(episode(house, 0.4, 0.6, 0.0))  # inside the fridge
-    _, reply = c.on_query(c.keys.sim_control, {"schema": "SimControl", "body": ("Reset", {"episode_json": "{"})})
-    assert reply[0] == "Error"
+    reset = Stamped("cmar.SimControl", 0, 0, "supervisor", {"Reset": {"episode_json": "{"}})
+    _, reply = c.on_query(c.keys.sim_control, reset)
+    assert list(reply) == ["Error"]
     with pytest.raises(ValueError):
         c.on_query(c.keys.ground_truth, None)
 
@@ -262,7 +264,7 @@ def test_an_opened_container_door_swings_as_far_as_the_room_lets_it(params, hous
     i = sc.object_index("kitchen_cabinet")
     body = ph.object_bodies[i][0]
     assert p.getJointState(body, 0, physicsClientId=ph.client)[0] == pytest.approx(0.0)
-    c.on_input(c.keys.articulate, "Articulate", {"instance": c.run.world.ids.object(i), "action": ("Open", None)})
+    c.on_input(c.keys.articulate, "cmar.Articulate", {"instance": c.run.world.ids.object(i), "action": "Open"})
     c.on_tick()
     assert p.getJointState(body, 0, physicsClientId=ph.client)[0] == pytest.approx(-math.pi)
     c.close()
@@ -280,7 +282,7 @@ def test_an_instruction_episode_announces_the_instruction_and_accepts_any_listed
         out, _ = c.on_tick()
         got = outputs_by_schema(out)
         # The robot is told the sentence, never the accepted categories.
-        assert got["TaskRequest"][0]["target"] == ("Instruction", text)
+        assert got["cmar.TaskRequest"][0]["target"] == {"Instruction": text}
         # SPL's shortest path goes to the nearest accepted object.
         fetch = params["fetch"]
         each = [navgrid.shortest_path(ep.scene, ep.start, [t], fetch["radius"], fetch["reach"])
@@ -305,21 +307,21 @@ def test_the_head_moves_at_its_speed_limits_poses_the_camera_and_frames_the_look
         return outputs_by_schema(out)
 
     first = step()
-    rest = first["JointState"][0]
+    rest = first["cmar.JointState"][0]
     assert rest["tilt"] == pytest.approx(math.radians(params["camera"]["tilt_deg"]))
     _, q0 = core.run.physics.fetch.camera_link_pose()
     # Tilt up past the joint's range: clamped to -0.76 rad, at 1.57 rad/s.
-    core.on_input(core.keys.head, "HeadCommand", {"pan": 0.0, "tilt": -2.0, "torso": 0.2})
+    core.on_input(core.keys.head, "cmar.HeadCommand", {"pan": 0.0, "tilt": -2.0, "torso": 0.2})
     dt = params["sim"]["dt"]
     ticks, frames_while_moving = 0, 0
     while True:
         got = step()
         ticks += 1
-        j = got["JointState"][0]
+        j = got["cmar.JointState"][0]
         if j["tilt"] == -0.76 and j["torso"] == pytest.approx(0.2):
-            assert "CameraFrame" in got, "no frame when the head came to rest"
+            assert "cmar.CameraFrame" in got, "no frame when the head came to rest"
             break
-        frames_while_moving += "CameraFrame" in got
+        frames_while_moving += "cmar.CameraFrame" in got
         assert ticks < 40, f"the head never settled: {j}"
     # The torso is the slow joint: 0.2 m at 0.1 m/s, 20 ticks of 0.1 s.
     assert ticks == round(0.2 / (params["fetch"].get("torso_speed", 0.1) * dt))
@@ -331,4 +333,4 @@ def test_the_head_moves_at_its_speed_limits_poses_the_camera_and_frames_the_look
     assert 1.2 < pos[2] < 1.4
     bad = {"pan": float("nan"), "tilt": 0.0, "torso": 0.0}
     with pytest.raises(ValueError):
-        core.on_input(core.keys.head, "HeadCommand", bad)
+        core.on_input(core.keys.head, "cmar.HeadCommand", bad)
