@@ -8,6 +8,9 @@ one robot's keys, with the contract's codec, and the liveliness token every node
         node.publish("task/request", {"task": "Ios", "target": {"Category": "mug"},
                                       "step_limit": 50})
 
+Bodies are the codec's plain data (``cmar.wire``); ``typed=True`` hands them to the
+callback as the dataclasses of ``cmar.schemas`` instead, and ``publish`` takes either.
+
 A node of your own runs by the wall clock: it publishes when it likes, and the graph's
 nodes take its messages as they come. ``tick_done`` publishes the tick marker a node
 must send after each tick under the simulated clock (``docs/CONTRACT.md``, "Ticks").
@@ -23,6 +26,7 @@ from typing import Any, Callable
 import zenoh
 
 from cmar.keys import Keys, check_id
+from cmar.typed import plain, typed as to_typed
 from cmar.wire import Stamped, WireError, contract
 
 log = logging.getLogger("cmar.node")
@@ -126,16 +130,18 @@ class Node:
             log.warning("dropping payload on %s: %s (further drops are counted)", key, e)
         self.dropped[key] = n + 1
 
-    def subscribe(self, suffix: str, callback: Callable[[Stamped], Any]) -> None:
-        """``callback`` gets every message on ``cmar/<robot>/<suffix>``, decoded; a
-        payload that does not fit the key's schema is counted in ``dropped`` and logged
-        once per key."""
+    def subscribe(self, suffix: str, callback: Callable[[Stamped], Any], typed: bool = False) -> None:
+        """``callback`` gets every message on ``cmar/<robot>/<suffix>``, decoded (with
+        ``typed``, its body as its schema's dataclass); a payload that does not fit the
+        key's schema is counted in ``dropped`` and logged once per key."""
         key = self.keys.key(suffix)
         schema = self.keys.schema_of(key)
 
         def on_sample(sample) -> None:
             try:
                 msg = self.contract.decode(str(sample.encoding), sample.payload.to_bytes(), schema)
+                if typed:
+                    msg = to_typed(msg)
             except WireError as e:
                 self._drop(key, e)
                 return
@@ -144,26 +150,31 @@ class Node:
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
     def publish(self, suffix: str, body: Any, tick: int = 0, fmt: str = "bincode") -> None:
-        """Puts ``body`` on ``cmar/<robot>/<suffix>`` under the key's schema."""
+        """Puts ``body`` (plain data or a ``cmar.schemas`` dataclass) on
+        ``cmar/<robot>/<suffix>`` under the key's schema."""
         key = self.keys.key(suffix)
         schema = self.keys.schema_of(key)
         seq = self._seqs.get(key, 0)
+        enc, payload = self.contract.encode(Stamped(schema, tick, seq, self.name, plain(body)), fmt)
+        # Counted once encoded: a body that does not fit takes no seq.
         self._seqs[key] = seq + 1
-        enc, payload = self.contract.encode(Stamped(schema, tick, seq, self.name, body), fmt)
         self._put(key, payload, enc)
 
-    def query(self, suffix: str, body: Any = None, timeout: float = 10.0) -> Stamped:
-        """Asks the queryable ``cmar/<robot>/<suffix>`` (e.g. ``map/path``) and returns its
-        reply; a WireError when there is none or it does not decode."""
+    def query(self, suffix: str, body: Any = None, timeout: float = 10.0,
+              typed: bool = False) -> Stamped:
+        """Asks the queryable ``cmar/<robot>/<suffix>`` (e.g. ``map/path``) with ``body``
+        (plain data or a dataclass) and returns its reply (with ``typed``, its body as a
+        dataclass); a WireError when there is none or it does not decode."""
         key = self.keys.key(suffix)
         request, reply = self.contract.queries[suffix]
         kwargs = {}
         if request is not None:
-            enc, payload = self.contract.encode(Stamped(request, 0, 0, self.name, body))
+            enc, payload = self.contract.encode(Stamped(request, 0, 0, self.name, plain(body)))
             kwargs = {"payload": payload, "encoding": enc}
         for r in self.session.get(key, timeout=timeout, **kwargs):
             if r.ok is not None:
-                return self.contract.decode(str(r.ok.encoding), r.ok.payload.to_bytes(), reply)
+                msg = self.contract.decode(str(r.ok.encoding), r.ok.payload.to_bytes(), reply)
+                return to_typed(msg) if typed else msg
             raise WireError(f"{key}: {r.err.payload.to_bytes().decode(errors='replace')}")
         raise WireError(f"{key}: no reply within {timeout} s")
 

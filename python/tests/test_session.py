@@ -2,7 +2,7 @@
 file with its endpoint replaced, and mutual TLS with the user/password of a ``cmar certs``
 identity, a missing or empty file named with the command that makes it. ``Node`` over
 two loopback sessions: a token held back until ``announce()``, publishing with
-``block=True``."""
+``block=True``, plain and dataclass bodies in, dataclasses out with ``typed=True``."""
 
 import json
 import socket
@@ -15,6 +15,7 @@ pytest.importorskip("zenoh")
 
 import zenoh  # noqa: E402
 
+from cmar import schemas  # noqa: E402
 from cmar.node import Node, zenoh_config  # noqa: E402
 from cmar.wire import WireError  # noqa: E402
 
@@ -78,18 +79,23 @@ def test_a_node_announces_when_told_and_publishes_blocking():
     with Node("watcher", config=loopback("listen/endpoints", endpoint)) as a, \
             Node("teleop", config=loopback("connect/endpoints", endpoint),
                  announce=False, block=True) as b:
-        got = []
+        got, typed = [], []
         a.subscribe("actuation/cmd_vel", got.append)
+        a.subscribe("actuation/cmd_vel", typed.append, typed=True)
         time.sleep(0.3)
         assert tokens(a) == ["cmar/fetch/alive/watcher"]
         b.announce()
         b.announce()
         time.sleep(0.3)
         assert tokens(a) == ["cmar/fetch/alive/teleop", "cmar/fetch/alive/watcher"]
-        for n in range(3):
-            b.publish("actuation/cmd_vel", {"linear": 0.1 * n, "angular": 0.0}, tick=n)
+        for n in range(2):
+            b.publish("actuation/cmd_vel", {"linear": 0.25 * n, "angular": 0.0}, tick=n)
+        b.publish("actuation/cmd_vel", schemas.CmdVel(linear=0.5, angular=-1.0), tick=2)
         deadline = time.monotonic() + 5
-        while len(got) < 3 and time.monotonic() < deadline:
+        while len(typed) < 3 and time.monotonic() < deadline:
             time.sleep(0.05)
     assert [(m.tick, m.seq, m.source) for m in got] == [(0, 0, "teleop"), (1, 1, "teleop"),
                                                        (2, 2, "teleop")]
+    assert got[2].body == {"linear": 0.5, "angular": -1.0}
+    assert [m.body for m in typed] == [schemas.CmdVel(0.0, 0.0), schemas.CmdVel(0.25, 0.0),
+                                       schemas.CmdVel(0.5, -1.0)]
