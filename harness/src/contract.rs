@@ -20,6 +20,8 @@ use cmar_msgs::{Format as WireFormat, Keys, Schema, WireEncoding};
 use cmar_node::NodeSpec;
 use serde_reflection::{ContainerFormat, Format, Named, Registry, Samples, Tracer, TracerConfig};
 
+mod units;
+
 #[derive(clap::Args, Debug)]
 pub struct ContractArgs {
     /// Where the document goes.
@@ -102,6 +104,10 @@ pub fn registry_json() -> Result<String> {
         "liveliness": generic(keys.alive("NODE")?),
         "schemas": bodies,
         "types": trace_schemas()?,
+        "units": units::UNITS
+            .iter()
+            .map(|(t, f, u)| (format!("{t}.{f}"), *u))
+            .collect::<BTreeMap<_, _>>(),
     });
     Ok(serde_json::to_string_pretty(&doc)? + "\n")
 }
@@ -423,10 +429,11 @@ fn container(w: &mut String, registry: &Registry, name: &str) -> Result<()> {
         bail!("{name} was not traced");
     };
     let fields = |w: &mut String, fields: &[Named<Format>]| -> std::fmt::Result {
-        writeln!(w, "| field | type |")?;
-        writeln!(w, "|---|---|")?;
+        writeln!(w, "| field | type | unit, frame |")?;
+        writeln!(w, "|---|---|---|")?;
         for f in fields {
-            writeln!(w, "| `{}` | {} |", f.name, type_of(&f.value))?;
+            let unit = units::unit_of(name, &f.name).unwrap_or("");
+            writeln!(w, "| `{}` | {} | {unit} |", f.name, type_of(&f.value))?;
         }
         Ok(())
     };
@@ -446,7 +453,12 @@ fn container(w: &mut String, registry: &Registry, name: &str) -> Result<()> {
             writeln!(w, "|---|---|---|")?;
             let traced: BTreeMap<_, _> = variants.iter().collect();
             for (index, v) in traced {
-                writeln!(w, "| {index} | `{}` | {} |", v.name, variant(&v.value))?;
+                writeln!(
+                    w,
+                    "| {index} | `{}` | {} |",
+                    v.name,
+                    variant(name, &v.name, &v.value)
+                )?;
             }
         }
     }
@@ -454,15 +466,25 @@ fn container(w: &mut String, registry: &Registry, name: &str) -> Result<()> {
     Ok(())
 }
 
-fn variant(v: &serde_reflection::VariantFormat) -> String {
+/// A variant's fields, each with its unit and frame when it has one.
+fn variant(enum_name: &str, name: &str, v: &serde_reflection::VariantFormat) -> String {
     use serde_reflection::VariantFormat as V;
+    let with_unit = |text: String, field: &str| match units::unit_of(enum_name, field) {
+        Some(u) => format!("{text} ({u})"),
+        None => text,
+    };
     match v {
         V::Unit => "—".into(),
-        V::NewType(f) => type_of(f),
+        V::NewType(f) => with_unit(type_of(f), name),
         V::Tuple(fs) => fs.iter().map(type_of).collect::<Vec<_>>().join(", "),
         V::Struct(fs) => fs
             .iter()
-            .map(|f| format!("`{}`: {}", f.name, type_of(&f.value)))
+            .map(|f| {
+                with_unit(
+                    format!("`{}`: {}", f.name, type_of(&f.value)),
+                    &format!("{name}.{}", f.name),
+                )
+            })
             .collect::<Vec<_>>()
             .join(", "),
         V::Variable(_) => "(not traced)".into(),
@@ -513,6 +535,61 @@ mod tests {
         assert!(matches("cmar/*/odom", "cmar/r/odom"));
         assert!(!matches("cmar/r/sim/**", "cmar/r/sensors/odom"));
         assert!(!matches("cmar/r/odom", "cmar/r/odom/x"));
+    }
+
+    /// Every number field of every schema has its unit and frame, and every entry of the
+    /// table names a field that exists.
+    #[test]
+    fn every_number_field_has_a_unit() {
+        use serde_reflection::VariantFormat as V;
+        fn numeric(f: &Format) -> bool {
+            match f {
+                Format::F32 | Format::F64 => true,
+                Format::Option(f) | Format::Seq(f) => numeric(f),
+                Format::TupleArray { content, .. } => numeric(content),
+                _ => false,
+            }
+        }
+        let registry = trace_schemas().unwrap();
+        let mut fields = Vec::new();
+        for (name, format) in &registry {
+            match format {
+                ContainerFormat::Struct(fs) => fields.extend(
+                    fs.iter()
+                        .map(|f| (name.clone(), f.name.clone(), numeric(&f.value))),
+                ),
+                ContainerFormat::Enum(vs) => {
+                    for v in vs.values() {
+                        match &v.value {
+                            V::NewType(f) => {
+                                fields.push((name.clone(), v.name.clone(), numeric(f)))
+                            }
+                            V::Struct(fs) => fields.extend(fs.iter().map(|f| {
+                                (
+                                    name.clone(),
+                                    format!("{}.{}", v.name, f.name),
+                                    numeric(&f.value),
+                                )
+                            })),
+                            _ => {}
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        for (t, f, numeric) in &fields {
+            assert!(
+                !numeric || units::unit_of(t, f).is_some(),
+                "{t}.{f} is a number without a unit: add it to contract/units.rs"
+            );
+        }
+        for (t, f, _) in units::UNITS {
+            assert!(
+                fields.iter().any(|(a, b, _)| a == t && b == f),
+                "contract/units.rs names {t}.{f}, which no schema has"
+            );
+        }
     }
 
     /// The committed document is what the code says (`cmar contract` rewrites it).

@@ -84,13 +84,26 @@ def hint(f) -> str:
     raise SystemExit(f"cmar.gen: format {kind} is not supported")
 
 
-def _field_lines(container) -> list[str]:
-    """The field lines of a struct or of a variant's payload."""
+def _field_lines(container, units: dict[str, str], owner: str) -> list[str]:
+    """The field lines of a struct or of a variant's payload, each number field with its
+    unit and frame from the registry's ``units`` (keyed ``Type.field`` or
+    ``Enum.Variant.field``; ``owner`` is the part before the field)."""
     try:
         _, fields = layout(container)
     except WireError as e:
         raise SystemExit(f"cmar.gen: {e}") from None
-    return [f"    {name}: {hint(f)}" for _, name, f in fields]
+    lines = []
+    for rust, name, f in fields:
+        line = f"    {name}: {hint(f)}"
+        # A newtype variant's payload has no wire name: its unit is the variant's.
+        unit = units.get(f"{owner}.{rust}" if rust is not None else owner)
+        if unit and len(line) + len(unit) + 4 <= _WIDTH:
+            line += f"  # {unit}"
+        elif unit:
+            line = textwrap.fill(unit, _WIDTH, initial_indent="    # ",
+                                 subsequent_indent="    # ") + "\n" + line
+        lines.append(line)
+    return lines
 
 
 def _carried(registry: dict) -> dict[str, str]:
@@ -107,6 +120,7 @@ def _carried(registry: dict) -> dict[str, str]:
 def render(registry: dict) -> str:
     """The text of ``schemas.py`` for ``registry``."""
     carried = _carried(registry)
+    units = registry.get("units", {})
     blocks, names = [], []
     for name, container in registry["types"].items():
         names.append(name)
@@ -117,7 +131,7 @@ def render(registry: dict) -> str:
                      _doc(f"The Rust struct ``{name}``.{doc}"),
                      "",
                      f'    _rust: ClassVar[str] = "{name}"']
-            blocks.append("\n".join(lines + _field_lines(container)))
+            blocks.append("\n".join(lines + _field_lines(container, units, name)))
             continue
         variants = [(v, vf) for entry in inner.values() for v, vf in entry.items()]
         listed = ", ".join(f"``{name}.{py_name(v)}``" for v, _ in variants)
@@ -132,7 +146,7 @@ def render(registry: dict) -> str:
                 _doc(f"``{name}::{v}``."),
                 "",
                 f'    _variant: ClassVar[str] = "{v}"',
-                *_field_lines(vf)]))
+                *_field_lines(vf, units, f"{name}.{v}")]))
     schemas = [f'    "{s.partition("/")[0]}": {body},' for s, body in registry["schemas"].items()]
     tail = "\n".join(["# Schema name -> the dataclass of its body.",
                       "SCHEMAS: dict[str, type] = {", *schemas, "}"])

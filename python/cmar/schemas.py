@@ -28,8 +28,8 @@ class Aabb3(Struct):
     """The Rust struct ``Aabb3``."""
 
     _rust: ClassVar[str] = "Aabb3"
-    min: list[float]
-    max: list[float]
+    min: list[float]  # metres, world frame (Z up), the lowest corner
+    max: list[float]  # metres, world frame (Z up), the highest corner
 
 
 @dataclass
@@ -50,7 +50,7 @@ class ActuationStatus(Struct):
     _rust: ClassVar[str] = "ActuationStatus"
     goal_id: int
     state: GoalState
-    driven: float
+    driven: float  # metres driven since the goal started
 
 
 @dataclass
@@ -90,9 +90,9 @@ class BevMap(Struct):
     """The Rust struct ``BevMap``. The body of ``cmar.BevMap/2``, on ``map/bev``."""
 
     _rust: ClassVar[str] = "BevMap"
-    stamp: float
-    resolution: float
-    origin: list[float]
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
+    resolution: float  # metres per cell
+    origin: list[float]  # metres, world frame: the outer corner of cell (0, 0)
     width: int
     height: int
     cells: bytes
@@ -113,11 +113,11 @@ class CameraFrame(Struct):
 
     _rust: ClassVar[str] = "CameraFrame"
     seq: int
-    stamp: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
     intrinsics: Intrinsics
     camera_pose: Pose3
     rgb: bytes
-    depth: Sequence[float]
+    depth: Sequence[float]  # metres along the optical axis, 0 where nothing was hit
     segmentation: Sequence[int]
     labels: list[InstanceLabel]
 
@@ -128,8 +128,8 @@ class CmdVel(Struct):
     ``actuation/cmd_vel``."""
 
     _rust: ClassVar[str] = "CmdVel"
-    linear: float
-    angular: float
+    linear: float  # m/s forward, base frame
+    angular: float  # rad/s about Z, counter-clockwise positive
 
 
 @dataclass
@@ -138,7 +138,7 @@ class ContainerView(Struct):
     ``sensors/container_view``."""
 
     _rust: ClassVar[str] = "ContainerView"
-    stamp: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
     container: int
     opened: bool
     objects: list[ViewedObject]
@@ -152,7 +152,7 @@ class Detection(Struct):
     id: int
     instance: int | None
     category: str
-    score: float
+    score: float  # confidence in 0..=1
     bbox: list[int]
     openable: bool
     open: bool
@@ -165,7 +165,7 @@ class Detections(Struct):
 
     _rust: ClassVar[str] = "Detections"
     seq: int
-    stamp: float
+    stamp: float  # the stamp of the camera frame they are of
     width: int
     height: int
     detector: str
@@ -179,7 +179,7 @@ class Frontier(Struct):
 
     _rust: ClassVar[str] = "Frontier"
     id: int
-    centre: list[float]
+    centre: list[float]  # metres, world frame
     cells: int
     kind: FrontierKind
     room: int | None
@@ -220,8 +220,8 @@ class _GoalKind_Navigate(GoalKind):
     """``GoalKind::Navigate``."""
 
     _variant: ClassVar[str] = "Navigate"
-    target: list[float]
-    tolerance: float
+    target: list[float]  # metres, world frame
+    tolerance: float  # metres from the target
 
 
 @dataclass
@@ -245,7 +245,7 @@ class _GoalKind_Turn(GoalKind):
     """``GoalKind::Turn``."""
 
     _variant: ClassVar[str] = "Turn"
-    angle: float
+    angle: float  # radians, relative to the current heading, counter-clockwise positive
 
 
 @dataclass
@@ -292,7 +292,7 @@ class GraphEdge(Struct):
     _rust: ClassVar[str] = "GraphEdge"
     a: int
     b: int
-    length: float
+    length: float  # metres
 
 
 @dataclass
@@ -301,7 +301,7 @@ class GraphNode(Struct):
 
     _rust: ClassVar[str] = "GraphNode"
     id: int
-    position: list[float]
+    position: list[float]  # metres, world frame
     room: int | None
 
 
@@ -313,11 +313,11 @@ class GroundTruth(Struct):
     _rust: ClassVar[str] = "GroundTruth"
     tick: int
     robot: Pose2
-    distance_travelled: float
+    distance_travelled: float  # metres
     object_interactions: int
     seen: list[str]
     target_seen: bool
-    shortest_path: float | None
+    shortest_path: float | None  # metres, start to the nearest target
     collisions: int
     opened: list[str]
     finished: bool
@@ -329,9 +329,9 @@ class HeadCommand(Struct):
     ``actuation/head``."""
 
     _rust: ClassVar[str] = "HeadCommand"
-    pan: float
-    tilt: float
-    torso: float
+    pan: float  # radians, left positive (±1.57)
+    tilt: float  # radians, down positive (−0.76…1.45)
+    torso: float  # metres of lift above the lowest position (0…0.386)
 
 
 @dataclass
@@ -352,10 +352,10 @@ class Intrinsics(Struct):
     _rust: ClassVar[str] = "Intrinsics"
     width: int
     height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    fx: float  # pixels
+    fy: float  # pixels
+    cx: float  # pixels from the left edge
+    cy: float  # pixels from the top edge
 
 
 @dataclass
@@ -364,10 +364,10 @@ class JointState(Struct):
     ``sensors/joints``."""
 
     _rust: ClassVar[str] = "JointState"
-    stamp: float
-    pan: float
-    tilt: float
-    torso: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
+    pan: float  # radians, left positive
+    tilt: float  # radians, down positive
+    torso: float  # metres of lift above the lowest position
 
 
 @dataclass
@@ -376,7 +376,7 @@ class MapRoom(Struct):
 
     _rust: ClassVar[str] = "MapRoom"
     id: int
-    centre: list[float]
+    centre: list[float]  # metres, world frame
     nodes: Sequence[int]
 
 
@@ -386,13 +386,13 @@ class MapTopology(Struct):
     ``map/topology``."""
 
     _rust: ClassVar[str] = "MapTopology"
-    stamp: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
     nodes: list[GraphNode]
     edges: list[GraphEdge]
     rooms: list[MapRoom]
     frontiers: list[Frontier]
     object_nodes: list[list[int]]
-    explored_fraction: float
+    explored_fraction: float  # 0..=1 of the map's bounding cells
 
 
 @dataclass
@@ -413,7 +413,7 @@ class ObjectObservations(Struct):
     ``perception/objects``."""
 
     _rust: ClassVar[str] = "ObjectObservations"
-    stamp: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
     robot: Pose2
     objects: list[ObservedObject]
     container_view: tuple[int, bool] | None
@@ -439,10 +439,10 @@ class Odometry(Struct):
     ``sensors/odom``."""
 
     _rust: ClassVar[str] = "Odometry"
-    stamp: float
+    stamp: float  # seconds of the bridge's clock (sim time in the simulators)
     pose: Pose2
-    linear: float
-    angular: float
+    linear: float  # m/s forward, base frame
+    angular: float  # rad/s about Z, counter-clockwise positive
 
 
 @dataclass
@@ -457,7 +457,7 @@ class _PathGoal_Point(PathGoal):
     """``PathGoal::Point``."""
 
     _variant: ClassVar[str] = "Point"
-    value: list[float]
+    value: list[float]  # metres, world frame
 
 
 @dataclass
@@ -474,8 +474,8 @@ class PathReply(Struct):
     (query)."""
 
     _rust: ClassVar[str] = "PathReply"
-    length: float | None
-    waypoints: list[list[float]]
+    length: float | None  # metres along the path; none when there is no path
+    waypoints: list[list[float]]  # metres, world frame, from the start
     reaches: bool
 
 
@@ -485,7 +485,7 @@ class PathRequest(Struct):
     (query)."""
 
     _rust: ClassVar[str] = "PathRequest"
-    from_: list[float]
+    from_: list[float]  # metres, world frame
     goal: PathGoal
 
 
@@ -505,9 +505,9 @@ class Pose2(Struct):
     """The Rust struct ``Pose2``."""
 
     _rust: ClassVar[str] = "Pose2"
-    x: float
-    y: float
-    yaw: float
+    x: float  # metres, world (map) frame
+    y: float  # metres, world (map) frame
+    yaw: float  # radians from +x, counter-clockwise positive
 
 
 @dataclass
@@ -515,7 +515,9 @@ class Pose3(Struct):
     """The Rust struct ``Pose3``."""
 
     _rust: ClassVar[str] = "Pose3"
-    translation: list[float]
+    translation: list[float]  # metres, world frame
+    # unit quaternion [x, y, z, w], body to world; a camera's body frame is its optical
+    # frame (x right, y down, z forward)
     rotation: list[float]
 
 
@@ -546,7 +548,7 @@ class Safety(Struct):
     ``safety/status``."""
 
     _rust: ClassVar[str] = "Safety"
-    stamp: float
+    stamp: float  # wall-clock seconds of the sender
     stopped: bool
     reason: str
 
