@@ -18,7 +18,7 @@ use cmar_commonsense::Reasoner;
 use crate::greedy::GreedyPlanner;
 use crate::grounding::Grounding;
 use crate::oracle::{OracleError, PathOracle};
-use crate::planner::{Action, Belief, Blacklist, Outcome, Planner, StepRecord};
+use crate::planner::{Action, Belief, Blacklist, Outcome, Planner, StepRecord, NOTHING_LEFT};
 use crate::random::RandomPlanner;
 use crate::target::first_seen_target;
 
@@ -258,7 +258,10 @@ impl PlannerNode {
         };
         // Finished targets are blacklisted as well as failed ones: an explored frontier
         // that stays on the map, or an inspected receptacle, has nothing more to show.
-        task.blacklist.add_target(&action);
+        match &outcome {
+            Outcome::Succeeded => task.blacklist.add_target(&action),
+            Outcome::Failed(_) => task.blacklist.add_failed(&action),
+        }
         let failed = match &outcome {
             Outcome::Succeeded => {
                 if let Action::Open { instance } = action {
@@ -301,24 +304,34 @@ impl PlannerNode {
             self.finish(TaskState::Failed("step limit".into()), ctx);
             return;
         }
-        let belief = Belief {
-            task: task.request.task,
-            target: task.request.target.clone(),
-            robot: self.robot,
-            objects: self.objects.clone(),
-            topology,
-            opened: task.opened.clone(),
-            blacklist: task.blacklist.clone(),
-            step: task.steps,
-            history: task.history.clone(),
-            grounded,
-        };
         let mut oracle = QueryOracle {
             ctx: &mut *ctx,
             key: self.keys.path(),
             cache: BTreeMap::new(),
         };
-        let decision = match self.planner.decide(&belief, &mut oracle) {
+        let decided = loop {
+            let belief = Belief {
+                task: task.request.task,
+                target: task.request.target.clone(),
+                robot: self.robot,
+                objects: self.objects.clone(),
+                topology: topology.clone(),
+                opened: task.opened.clone(),
+                blacklist: task.blacklist.clone(),
+                step: task.steps,
+                history: task.history.clone(),
+                grounded: grounded.clone(),
+            };
+            let decided = self.planner.decide(&belief, &mut oracle);
+            // Before giving up, the objects that failed once get their second try, on
+            // the map as it is now (the same rule for every planner).
+            let nothing_left = matches!(&decided,
+                Ok(d) if d.action == Action::GiveUp(NOTHING_LEFT.into()));
+            if !(nothing_left && task.blacklist.release_retries()) {
+                break decided.map(|d| (d, belief));
+            }
+        };
+        let (decision, belief) = match decided {
             Ok(d) => d,
             Err(e) => {
                 // A planner error (a failing path server, say) costs no step but counts

@@ -96,11 +96,17 @@ pub struct StepRecord {
 }
 
 /// Targets not to propose again: failed ones, and finished ones (an explored frontier
-/// that is still on the map, an inspected receptacle).
+/// that is still on the map, an inspected receptacle). An object that failed once gets
+/// one more try, but only when nothing else is left: a container the base could not get
+/// to on a half-explored map is often reachable once the rest of the house is mapped.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Blacklist {
     objects: BTreeSet<u32>,
     points: Vec<[f64; 2]>,
+    /// Objects that failed once and have not been tried again (a subset of `objects`).
+    retry: BTreeSet<u32>,
+    /// Objects already given their second try: a failure now is final.
+    retried: BTreeSet<u32>,
 }
 
 impl Blacklist {
@@ -123,6 +129,28 @@ impl Blacklist {
             Action::Open { instance } | Action::Inspect { instance } => self.add_object(*instance),
             Action::Done | Action::GiveUp(_) => {}
         }
+    }
+
+    /// Blacklists what a failed `action` targeted; an object that had no second try yet
+    /// may get one from `release_retries`.
+    pub fn add_failed(&mut self, action: &Action) {
+        self.add_target(action);
+        if let Action::Open { instance } | Action::Inspect { instance } = action {
+            if !self.retried.contains(instance) {
+                self.retry.insert(*instance);
+            }
+        }
+    }
+
+    /// Takes the objects that failed once off the list for their second try; whether
+    /// there were any. The planner calls it when nothing else is left.
+    pub fn release_retries(&mut self) -> bool {
+        let released = std::mem::take(&mut self.retry);
+        for instance in &released {
+            self.objects.remove(instance);
+        }
+        self.retried.extend(&released);
+        !released.is_empty()
     }
 
     pub fn contains_object(&self, instance: u32) -> bool {
@@ -382,6 +410,21 @@ pub(crate) mod tests {
         });
         b.objects = objects.into_iter().map(|o| (o.instance, o)).collect();
         b
+    }
+
+    #[test]
+    fn a_failed_object_gets_one_second_try_when_released() {
+        let mut b = Blacklist::default();
+        let open = Action::Open { instance: 7 };
+        b.add_failed(&open);
+        b.add_target(&Action::Inspect { instance: 8 });
+        assert!(b.contains_object(7) && b.contains_object(8));
+        assert!(b.release_retries(), "7 failed once");
+        assert!(!b.contains_object(7), "7 is back for its second try");
+        assert!(b.contains_object(8), "a finished target stays done");
+        b.add_failed(&open);
+        assert!(!b.release_retries(), "the second failure is final");
+        assert!(b.contains_object(7));
     }
 
     #[test]

@@ -56,7 +56,9 @@ pub fn check(ep: &Episode, params: &Params) -> Result<Found, Unfindable> {
     if instances.is_empty() {
         return Err(fail(vec!["no instance of it is in the scene".into()]));
     }
-    let grid = NavGrid::new(scene, params.fetch.radius);
+    // The planner's clearance, not the bare footprint: a gap the base fits through only
+    // without the map's inflation is one the robot's own planner never takes.
+    let grid = NavGrid::new(scene, params.fetch.radius + params.map.inflation);
     let Some(from_start) = grid.flood_from(ep.start.xy()) else {
         return Err(fail(vec![format!(
             "the start ({:.2}, {:.2}) has no free cell near it",

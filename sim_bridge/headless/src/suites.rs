@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::camera::{seen_instances, Camera, Geometry};
 use crate::episode::{Change, Episode, Task};
+use crate::findable;
 use crate::gen::MOVABLE_DENSITY;
 use crate::placement::PlacementModel;
 use crate::prior::{known_objects, tour_poses, Before, Placed, Prior};
@@ -98,7 +99,13 @@ fn start_for(
         // The planning grid is coarser than the sim's footprint test: check both.
         let free = !World::new(ep.scene.clone(), ep.start, &params.fetch, &params.sim)
             .collides_at(ep.start.xy());
-        if far && free && !visible_after_turn(&ep.scene, ep.start, target, params) {
+        // Findable by the scripted visit, with the planner's clearance: the episode rule
+        // "the target is reachable", stated for this robot.
+        if far
+            && free
+            && !visible_after_turn(&ep.scene, ep.start, target, params)
+            && findable::check(&ep, params).is_ok()
+        {
             return Some(ep);
         }
     }

@@ -16,8 +16,9 @@ use serde::{Deserialize, Serialize};
 use super::{Phase, PlannerNode, Task};
 use crate::planner::{Blacklist, StepRecord};
 
-/// The layout of the bytes below; a change of any field is a new version.
-pub const VERSION: u16 = 1;
+/// The layout of the bytes below; a change of any field is a new version (2: the
+/// blacklist's second tries).
+pub const VERSION: u16 = 2;
 
 /// Goal ids a restarted node skips: goals sent after the last save must never be
 /// mistaken by actuation for the same goal again.

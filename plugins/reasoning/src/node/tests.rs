@@ -670,7 +670,8 @@ fn a_restarted_planner_takes_back_its_objects_map_and_task_all_or_nothing() {
     let mut fresh = PlannerNode::greedy(k, &Params::default());
     let err = fresh.restore(version + 1, &bytes).unwrap_err().to_string();
     assert!(
-        err.contains("version 2") && err.contains("reads version 1"),
+        err.contains(&format!("version {}", version + 1))
+            && err.contains(&format!("reads version {version}")),
         "{err}"
     );
     assert!(fresh.restore(version, &bytes[..bytes.len() - 3]).is_err());
