@@ -7,6 +7,7 @@
 pub mod commonsense;
 pub mod compare;
 pub mod eval;
+pub mod figure;
 pub mod fuzz;
 pub mod hardware;
 pub mod map;
@@ -19,4 +20,5 @@ mod stats;
 pub mod stop_trials;
 mod suite;
 pub mod suites;
+pub mod sweep;
 pub mod transport;

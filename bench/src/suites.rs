@@ -19,7 +19,7 @@ use cmar_node::params::CommonsenseParams;
 use cmar_sim::Task;
 use std::sync::Arc;
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct BenchArgs {
     /// Houses: test, train, procthor, a ProcTHOR .jsonl.gz or scene files, comma-separated.
     #[arg(long, default_value = "test", value_delimiter = ',')]
@@ -50,6 +50,16 @@ pub struct BenchArgs {
     /// answer gets the embedded answer, and the summary counts those.
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
+    /// The embedded reasoner's placement prior, overriding `commonsense.prior`: embedded,
+    /// oracle (the world generator's own ProcTHOR tables, asked about what the robot has
+    /// observed) or mix:λ (λ·oracle + (1 − λ)·embedded). The summary names it.
+    #[arg(long, value_name = "PRIOR")]
+    pub prior: Option<cmar_commonsense::Prior>,
+    /// Runs the suite once per oracle share λ (0 = embedded, 1 = oracle, mix:λ between),
+    /// each into `--out`/lambda-λ, then writes `--out`/<task>.png (SPL, OI and DT against
+    /// λ for every method, with 95 % intervals) and `--out`/sweep.md.
+    #[arg(long, value_delimiter = ',', value_name = "λ,...", conflicts_with_all = ["prior", "shard"])]
+    pub prior_sweep: Vec<f64>,
     /// Run only shard K of N (1 ≤ K ≤ N: every N-th job of the suite), writing
     /// `shard.json` to --out for `cmar bench merge`.
     #[arg(long, value_name = "K/N")]
@@ -149,9 +159,21 @@ fn needs_llm(method: &str) -> bool {
 }
 
 pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
+    if args.prior_sweep.is_empty() {
+        run_one(task, args).map(|_| ())
+    } else {
+        crate::sweep::run(task, args)
+    }
+}
+
+/// One suite; its report, unless it ran as a shard.
+pub fn run_one(task: Task, args: &BenchArgs) -> Result<Option<crate::report::Report>> {
     let mut params = cmar_harness::net::load_params(&args.params)?;
     if let Some(b) = args.backend {
         b.apply(&mut params.commonsense);
+    }
+    if let Some(prior) = args.prior {
+        params.commonsense.prior = prior.to_string();
     }
     let requested = methods(&args.methods)?;
     let embedded = params.commonsense.backend == "embedded";
@@ -242,6 +264,11 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         (b, "replay") => format!("{b} (replayed from {})", params.commonsense.replay_dir),
         (b, _) => b.to_string(),
     };
+    // Every table names its prior; the default's is the backend's own, as ever.
+    let backend = match params.commonsense.prior.as_str() {
+        "embedded" => backend,
+        prior => format!("{backend} · prior: {prior}"),
+    };
     if let Some(shard) = args.shard {
         let n = rows.len();
         let file = crate::shard::ShardFile {
@@ -268,7 +295,7 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
             all_jobs.len(),
             path.display()
         );
-        return Ok(());
+        return Ok(None);
     }
     let n = rows.len();
     let report = write_suite(
@@ -282,7 +309,7 @@ pub fn run(task: Task, args: &BenchArgs) -> Result<()> {
         n as f64 / wall.max(1e-9),
         args.out.display()
     );
-    Ok(())
+    Ok(Some(report))
 }
 
 /// Sorts a whole suite's rows, summarises them and writes the run's files to `out`: the

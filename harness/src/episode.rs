@@ -66,6 +66,10 @@ pub struct EpisodeArgs {
     /// Draw the episode (BEV map, path, opened containers, targets) to this PNG.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// The embedded reasoner's placement prior, overriding `commonsense.prior`: embedded,
+    /// oracle (the world generator's own tables) or mix:λ (λ·oracle + (1 − λ)·embedded).
+    #[arg(long, value_name = "PRIOR")]
+    pub prior: Option<cmar_commonsense::Prior>,
     #[command(flatten)]
     pub net: crate::net::NetArgs,
 }
@@ -425,7 +429,10 @@ pub fn run(args: &EpisodeArgs) -> Result<()> {
 }
 
 pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
-    let params = crate::net::load_params(&args.net.params)?;
+    let mut params = crate::net::load_params(&args.net.params)?;
+    if let Some(prior) = args.prior {
+        params.commonsense.prior = prior.to_string();
+    }
     let episode = load_episode(args, &params)?;
     let (outcome, trace) = match executor {
         Executor::Lockstep => {

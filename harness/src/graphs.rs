@@ -2,7 +2,7 @@
 //! and, with the robot plugins, `robot`. Every process of a deployment builds the same
 //! graph, so each knows who feeds whom.
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use cmar_actuation::ActuationNode;
 use cmar_mapping::MappingNode;
 use cmar_msgs::Keys;
@@ -15,7 +15,7 @@ use std::sync::Arc;
 use cmar_node::Graph;
 use cmar_runtime::{run_node, NodeHandle, RunOptions};
 
-use cmar_commonsense::Reasoner;
+use cmar_commonsense::{Prior, PriorReasoner, Reasoner};
 use cmar_node::params::RoomSegmentation;
 use cmar_reasoning::{needs_reasoner, planner_by_name, PlannerNode};
 use cmar_sim::{Episode, SimNode};
@@ -76,11 +76,25 @@ pub fn build_reasoner(
     params: &Params,
     net: Option<&crate::net::NetArgs>,
 ) -> Result<Arc<dyn Reasoner>> {
-    let gateway = match (params.commonsense.backend.as_str(), net) {
+    let cfg = &params.commonsense;
+    let prior: Prior = cfg.prior.parse()?;
+    if prior != Prior::Embedded {
+        // The prior is the embedded backend's placement knowledge; an LLM has its own.
+        if cfg.backend != "embedded" {
+            bail!(
+                "commonsense.prior = {prior} needs commonsense.backend = embedded (it is {})",
+                cfg.backend
+            );
+        }
+        let embedded = cmar_commonsense::load_embedded(cfg)?;
+        let world = Arc::new(crate::world_prior::WorldPrior::procthor()?);
+        return Ok(Arc::new(PriorReasoner::new(embedded, world, prior)));
+    }
+    let gateway = match (cfg.backend.as_str(), net) {
         ("gateway", Some(net)) => Some(crate::llm_gateway::robot_client(net, params)?),
         _ => None,
     };
-    Ok(cmar_commonsense::from_params(&params.commonsense, gateway)?)
+    Ok(cmar_commonsense::from_params(cfg, gateway)?)
 }
 
 /// The parameters a method runs with: MoMa-LLM w/ Hydra maps with constriction-based

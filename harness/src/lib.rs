@@ -25,5 +25,6 @@ pub mod roles;
 pub mod secure;
 pub mod sim_ros;
 pub mod sim_ros_head;
+pub mod world_prior;
 
 pub use net::NetArgs;

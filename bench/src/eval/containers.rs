@@ -1,6 +1,9 @@
 //! `cmar eval containers`: Table I of the paper — how well the Reasoner's question (a)
-//! sorts the non-movable objects of real scenes into containers, against the scene files'
-//! ground truth (`kind: container`; pictures and windows left out, as in the paper).
+//! sorts the objects of real scenes into containers and non-containers. Scored two ways:
+//! the paper's, over every object (pictures and windows left out), where every
+//! non-movable object counts as a container and every movable as a non-container; and
+//! ours, over the non-movable objects alone, against the scene files' `kind: container`
+//! (which also calls a sofa or a bed a fixture), the harder question of the two.
 
 use std::collections::BTreeMap;
 
@@ -59,14 +62,18 @@ fn excluded(category: &str) -> bool {
     c.contains("picture") || c.contains("painting") || c.contains("window")
 }
 
-/// Counts over the non-movable objects of `scenes`, given each category's predicted role.
-pub fn confusion(scenes: &[Scene], role: &BTreeMap<String, ObjectRole>) -> Confusion {
+/// Counts over the objects of `scenes` that `truth` scores (`Some(is a container)`),
+/// given each category's predicted role; pictures and windows are left out.
+fn tally(
+    scenes: &[Scene],
+    role: &BTreeMap<String, ObjectRole>,
+    truth: impl Fn(ObjectKind) -> Option<bool>,
+) -> Confusion {
     let mut c = Confusion::default();
     for o in scenes.iter().flat_map(|s| &s.objects) {
-        if o.kind == ObjectKind::Movable || excluded(&o.category) {
+        let Some(actual) = truth(o.kind).filter(|_| !excluded(&o.category)) else {
             continue;
-        }
-        let actual = o.kind == ObjectKind::Container;
+        };
         let predicted = role.get(&o.category) == Some(&ObjectRole::Container);
         match (actual, predicted) {
             (true, true) => c.tp += 1,
@@ -78,6 +85,19 @@ pub fn confusion(scenes: &[Scene], role: &BTreeMap<String, ObjectRole>) -> Confu
     c
 }
 
+/// The paper's counts: over every object, the non-movables are the containers, the
+/// movables the non-containers.
+pub fn confusion_paper(scenes: &[Scene], role: &BTreeMap<String, ObjectRole>) -> Confusion {
+    tally(scenes, role, |k| Some(k != ObjectKind::Movable))
+}
+
+/// Our counts over the non-movable objects: containers by the scene files' own `kind`.
+pub fn confusion(scenes: &[Scene], role: &BTreeMap<String, ObjectRole>) -> Confusion {
+    tally(scenes, role, |k| {
+        (k != ObjectKind::Movable).then_some(k == ObjectKind::Container)
+    })
+}
+
 pub fn run(args: &ContainersArgs) -> Result<()> {
     let params = Params::load(&args.params)?;
     let scenes = cmar_harness::houses::resolve(&args.houses, &params)?;
@@ -85,7 +105,7 @@ pub fn run(args: &ContainersArgs) -> Result<()> {
     let mut names: Vec<String> = scenes
         .iter()
         .flat_map(|s| &s.objects)
-        .filter(|o| o.kind != ObjectKind::Movable)
+        .filter(|o| !excluded(&o.category))
         .map(|o| o.category.clone())
         .collect();
     names.sort();
@@ -95,23 +115,34 @@ pub fn run(args: &ContainersArgs) -> Result<()> {
         .into_iter()
         .map(|c| (c.name, c.role))
         .collect();
-    let c = confusion(&scenes, &role);
     println!(
-        "TABLE I  CONTAINER CLASSIFICATION  ({} houses, {} non-movable objects, {} categories, backend {})",
+        "TABLE I  CONTAINER CLASSIFICATION  ({} houses, {} categories, backend {})",
         scenes.len(),
-        c.tp + c.fp + c.tn + c.r#fn,
         names.len(),
         reasoner.name()
     );
-    println!(
-        "paper accuracy (= recall) {:.3}   accuracy {:.3}   precision {:.3}   recall {:.3}   F1 {:.3}",
-        c.paper_accuracy(),
-        c.accuracy(),
-        c.precision(),
-        c.recall(),
-        c.f1()
-    );
-    println!("TP {}  FP {}  TN {}  FN {}", c.tp, c.fp, c.tn, c.r#fn);
+    let rows = [
+        (
+            "the paper's: every object, non-movables are containers",
+            confusion_paper(&scenes, &role),
+        ),
+        (
+            "ours: non-movable objects, containers by the scene's kind",
+            confusion(&scenes, &role),
+        ),
+    ];
+    for (what, c) in rows {
+        println!("{what} ({} objects)", c.tp + c.fp + c.tn + c.r#fn);
+        println!(
+            "  paper accuracy (= recall) {:.3}   accuracy {:.3}   precision {:.3}   recall {:.3}   F1 {:.3}",
+            c.paper_accuracy(),
+            c.accuracy(),
+            c.precision(),
+            c.recall(),
+            c.f1()
+        );
+        println!("  TP {}  FP {}  TN {}  FN {}", c.tp, c.fp, c.tn, c.r#fn);
+    }
     println!("paper (DeepSeek-V3): accuracy 0.944, precision 0.981, recall 0.944, F1 0.962");
     Ok(())
 }
@@ -151,5 +182,26 @@ mod tests {
         assert_eq!(c.tp, containers);
         assert_eq!(c.r#fn, 0);
         assert_eq!(c.tn, 0);
+    }
+
+    #[test]
+    fn the_paper_counts_movables_as_the_negatives() {
+        let scene = cmar_sim::fixture_house().expect("the fixture parses");
+        // A reasoner that calls the non-movables containers and nothing else.
+        let perfect: BTreeMap<String, ObjectRole> = scene
+            .objects
+            .iter()
+            .filter(|o| o.kind != ObjectKind::Movable)
+            .map(|o| (o.category.clone(), ObjectRole::Container))
+            .collect();
+        let c = confusion_paper(std::slice::from_ref(&scene), &perfect);
+        let movables = scene
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjectKind::Movable && !excluded(&o.category))
+            .count();
+        assert!(movables > 0);
+        assert_eq!((c.fp, c.r#fn, c.tn), (0, 0, movables), "{c:?}");
+        assert_eq!(c.f1(), 1.0);
     }
 }

@@ -15,11 +15,11 @@ use crate::error::{CommonsenseError, Result};
 use crate::needs;
 use crate::normalize::{self, phrase, ReceptacleName};
 use crate::placement::{PlacementTable, Profile};
+use crate::prior::{self, PlaceKnowledge};
 use crate::reasoner::Reasoner;
 use crate::types::{
-    Accounting, Answer, AreaFunction, AreaProposal, Candidate, CandidateKind, Classified,
-    ContainerInfo, Decision, ObjectRef, ObjectRole, Ranking, RoomLabel, Satisfaction, Scored,
-    Source, Task,
+    Accounting, Answer, AreaFunction, AreaProposal, Candidate, Classified, ContainerInfo, Decision,
+    ObjectRef, ObjectRole, Ranking, RoomLabel, Satisfaction, Source, Task,
 };
 
 pub struct EmbeddedReasoner {
@@ -36,14 +36,6 @@ pub struct EmbeddedReasoner {
 
 fn cos01(c: f64) -> f64 {
     c.max(0.0)
-}
-
-/// Noisy-or of independent chances: P(found via at least one term).
-fn noisy_or(terms: impl IntoIterator<Item = f64>) -> f64 {
-    1.0 - terms
-        .into_iter()
-        .map(|t| 1.0 - t.clamp(0.0, 1.0))
-        .product::<f64>()
 }
 
 impl EmbeddedReasoner {
@@ -223,80 +215,28 @@ impl EmbeddedReasoner {
         }
     }
 
-    /// P(target | candidate), the one ranking function of question (c): a noisy-or of the
-    /// candidate's own term (container affinity, room prior, area purpose, object
-    /// co-occurrence, frontier prior) and of what it holds (member containers, carried or
-    /// nearby objects), each weighted from `[commonsense]`.
+    /// P(target | candidate), the one ranking function of question (c), over this
+    /// backend's knowledge (see [`prior::p_target`]).
     pub fn p_target(&self, target: &str, c: &Candidate) -> Result<f64> {
-        let cfg = &self.cfg;
-        let mut terms = Vec::with_capacity(1 + c.containers.len() + c.objects.len());
-        let room = match c.kind {
-            CandidateKind::Room => Some(c.name.as_str()),
-            _ => c.room.as_deref(),
-        };
-        terms.push(match c.kind {
-            CandidateKind::Container => self.affinity(target, &c.name, room)?,
-            CandidateKind::Room => cfg.room_weight * self.room_prior(target, &c.name)?,
-            CandidateKind::Area => {
-                cfg.label_weight * cos01(self.cos(target, &Self::area_purpose(&c.name))?)
-            }
-            CandidateKind::Object => cfg.object_weight * cos01(self.cos(target, &c.name)?),
-            CandidateKind::Frontier => match room {
-                Some(r) => cfg.room_weight * self.room_prior(target, r)?,
-                None => cfg.unknown_prior,
-            },
-        });
-        for container in &c.containers {
-            terms.push(cfg.member_weight * self.affinity(target, container, room)?);
-        }
-        for object in &c.objects {
-            terms.push(cfg.context_weight * cos01(self.cos(target, object)?));
-        }
-        Ok(noisy_or(terms))
+        prior::p_target(self, &self.cfg, target, c)
     }
 
     fn rank(&self, target: &str, candidates: &[Candidate]) -> Result<Ranking> {
-        let mut scored = candidates
-            .iter()
-            .map(|c| {
-                Ok(Scored {
-                    id: c.id.clone(),
-                    p: self.p_target(target, c)?,
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        // Stable: equal estimates keep the caller's order.
-        scored.sort_by(|a, b| b.p.total_cmp(&a.p));
-        Ok(Ranking { ranked: scored })
+        prior::rank(self, &self.cfg, target, candidates)
     }
 
-    /// (d) A moved object tends to stay within the function of its old place (the remote
-    /// moves between table and sofa): P(target | c) noisy-or'd with the similarity of c to
-    /// the original place; the original itself, already searched, gets 0.
     fn relocate(
         &self,
         object: &str,
         original: Option<&str>,
         candidates: &[Candidate],
     ) -> Result<Ranking> {
-        let orig = original.and_then(|id| candidates.iter().find(|c| c.id == id));
-        let mut scored = Vec::with_capacity(candidates.len());
-        for c in candidates {
-            let p = match orig {
-                Some(o) if o.id == c.id => 0.0,
-                Some(o) => {
-                    let near = self.cfg.context_weight * cos01(self.cos(&c.name, &o.name)?);
-                    noisy_or([self.p_target(object, c)?, near])
-                }
-                None => self.p_target(object, c)?,
-            };
-            scored.push(Scored {
-                id: c.id.clone(),
-                p,
-            });
-        }
-        scored.sort_by(|a, b| b.p.total_cmp(&a.p));
-        Ok(Ranking { ranked: scored })
+        prior::relocate(self, &self.cfg, object, original, candidates)
+    }
+
+    /// The `[commonsense]` weights this backend ranks with.
+    pub fn params(&self) -> &CommonsenseParams {
+        &self.cfg
     }
 
     fn classify(&self, names: &[String]) -> Result<Vec<Classified>> {
@@ -581,6 +521,25 @@ impl Reasoner for EmbeddedReasoner {
 
     fn reset_accounting(&self) {
         *lock(&self.accounting) = Accounting::default();
+    }
+}
+
+/// Housekeep's placements and MiniLM's similarities, as the ranking rule reads them.
+impl PlaceKnowledge for EmbeddedReasoner {
+    fn affinity(&self, target: &str, place: &str, room: Option<&str>) -> Result<f64> {
+        EmbeddedReasoner::affinity(self, target, place, room)
+    }
+
+    fn room_prior(&self, target: &str, room: &str) -> Result<f64> {
+        EmbeddedReasoner::room_prior(self, target, room)
+    }
+
+    fn area_term(&self, target: &str, label: &str) -> Result<f64> {
+        Ok(cos01(self.cos(target, &Self::area_purpose(label))?))
+    }
+
+    fn similarity(&self, a: &str, b: &str) -> Result<f64> {
+        Ok(cos01(self.cos(a, b)?))
     }
 }
 

@@ -207,6 +207,9 @@ pub struct CmarParams {
 pub struct CommonsenseParams {
     /// "embedded" (offline, default), "openai" (HTTP) or "gateway" (edge peer over zenoh).
     pub backend: String,
+    /// The placement prior of the embedded backend's question (c): "embedded", "oracle"
+    /// (the world generator's own tables) or "mix:λ" (λ·oracle + (1 − λ)·embedded).
+    pub prior: String,
     /// MiniLM folder; empty: `$CMAR_CACHE/minilm`, else `.cache/minilm` of the repo.
     pub model_dir: String,
     /// Container affinity: weight of the human placement table against the embedding.
@@ -263,6 +266,7 @@ impl Default for CommonsenseParams {
     fn default() -> Self {
         Self {
             backend: "embedded".into(),
+            prior: "embedded".into(),
             model_dir: String::new(),
             table_weight: 0.7,
             receptacle_match_min: 0.6,
