@@ -62,7 +62,12 @@ pub fn run(args: &OverlapArgs) -> Result<()> {
     }
     let pct = |k: usize| 100.0 * k as f64 / n.max(1) as f64;
     println!(
-        "world (ProcTHOR tables) vs reasoner (Housekeep + MiniLM) over {} receptacle types, {n} object types:",
+        "world (ProcTHOR tables) vs reasoner ({}) over {} receptacle types, {n} object types:",
+        if params.commonsense.behavior_table {
+            "Housekeep + BEHAVIOR-1K + MiniLM"
+        } else {
+            "Housekeep + MiniLM"
+        },
         receptacles.len()
     );
     println!(

@@ -42,7 +42,7 @@ impl EmbeddedReasoner {
     pub fn new(emb: Arc<Embeddings>, cfg: CommonsenseParams) -> Result<Self> {
         Ok(Self {
             emb,
-            table: PlacementTable::train()?,
+            table: PlacementTable::knowledge(cfg.behavior_table)?,
             cfg,
             use_table: true,
             table_objects: OnceLock::new(),

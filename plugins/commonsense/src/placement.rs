@@ -1,6 +1,8 @@
 //! The human placement table derived from Housekeep (Kant et al., ECCV 2022, MIT):
 //! for each object, how many of 10 annotators ranked each room|receptacle a correct place
-//! (`data/housekeep/`, compiled in, so nothing is read at run time).
+//! (`data/housekeep/`), optionally extended by rows for objects Housekeep lacks from
+//! BEHAVIOR-1K's activity definitions (`data/behavior/`, in Housekeep's columns). Both are
+//! compiled in, so nothing is read at run time.
 
 use std::collections::BTreeMap;
 
@@ -10,6 +12,8 @@ use crate::error::{CommonsenseError, Result};
 const TRAIN: &str = include_str!("../../../data/housekeep/placements.tsv");
 /// Objects held out of the knowledge table: read only by the evaluation.
 const HELDOUT: &str = include_str!("../../../data/housekeep/heldout.tsv");
+/// Rows for objects neither Housekeep file has, from BEHAVIOR-1K's initial states.
+const BEHAVIOR: &str = include_str!("../../../data/behavior/placements.tsv");
 
 /// A room|receptacle column.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -39,6 +43,36 @@ impl PlacementTable {
     /// The held-out objects (evaluation ground truth; never consulted by the reasoner).
     pub fn heldout() -> Result<Self> {
         Self::parse(HELDOUT)
+    }
+
+    /// The knowledge table: Housekeep's train objects, and with `behavior` also
+    /// BEHAVIOR-1K's rows for the objects Housekeep lacks.
+    pub fn knowledge(behavior: bool) -> Result<Self> {
+        let train = Self::train()?;
+        if behavior {
+            train.extended(Self::parse(BEHAVIOR)?)
+        } else {
+            Ok(train)
+        }
+    }
+
+    /// This table with `more`'s rows appended. The two must have the same columns and
+    /// scale, and share no object (a row is one source's word, never a blend).
+    pub fn extended(mut self, more: Self) -> Result<Self> {
+        let err = |reason: String| CommonsenseError::Table { line: 0, reason };
+        if more.slots != self.slots || more.annotators != self.annotators {
+            return Err(err(
+                "an extra table must have the same columns and scale".into()
+            ));
+        }
+        for (name, row) in more.objects.into_iter().zip(more.votes) {
+            if self.index.insert(name, self.objects.len()).is_some() {
+                return Err(err(format!("{name}: in both tables")));
+            }
+            self.objects.push(name);
+            self.votes.push(row);
+        }
+        Ok(self)
     }
 
     pub fn parse(text: &'static str) -> Result<Self> {
@@ -194,6 +228,31 @@ mod tests {
         }
         assert!(train.receptacles().contains(&"bottom_cabinet"));
         assert!(train.rooms().contains(&"kitchen"));
+    }
+
+    #[test]
+    fn behavior_rows_extend_housekeep_without_overlap() {
+        let train = PlacementTable::train().unwrap();
+        let held = PlacementTable::heldout().unwrap();
+        let both = PlacementTable::knowledge(true).unwrap();
+        assert!(both.objects().len() > train.objects().len());
+        assert_eq!(both.slots(), train.slots());
+        for o in held.objects() {
+            assert!(both.object_index(o).is_none(), "held-out {o} is known");
+        }
+        // A Housekeep row is unchanged; BEHAVIOR's activities keep eggs in the fridge.
+        let i = |t: &PlacementTable, o| t.object_index(o).unwrap();
+        assert_eq!(
+            train.profile(i(&train, "apple")),
+            both.profile(i(&both, "apple"))
+        );
+        assert!(train.object_index("egg").is_none());
+        let egg = Profile(both.profile(i(&both, "egg")));
+        assert_eq!(egg.place(&both, Some("kitchen"), &["fridge"]), Some(1.0));
+        let twice = PlacementTable::train()
+            .unwrap()
+            .extended(PlacementTable::train().unwrap());
+        assert!(twice.unwrap_err().to_string().contains("in both tables"));
     }
 
     #[test]

@@ -61,7 +61,7 @@ pub fn p_target(
         CandidateKind::Area => cfg.label_weight * k.area_term(target, &c.name)?,
         CandidateKind::Object => cfg.object_weight * k.similarity(target, &c.name)?,
         CandidateKind::Frontier => match room {
-            Some(r) => cfg.room_weight * k.room_prior(target, r)?,
+            Some(r) => cfg.frontier_weight * k.room_prior(target, r)?,
             None => cfg.unknown_prior,
         },
     });

@@ -40,17 +40,21 @@ pub fn best(
     }))
 }
 
-/// The index of the best candidate by [`value`] under the probabilities `p_of`.
+/// The index of the best candidate by [`value`] under the probabilities `p_of`. Equal
+/// values go to the nearer candidate, then to the earlier one: when the Reasoner gives
+/// nothing a chance (P = 0 everywhere) the robot looks nearest first rather than at
+/// whatever was listed first.
 pub fn pick(candidates: &[Candidate], p_of: impl Fn(&Candidate) -> f64) -> Option<(usize, f64)> {
-    let mut out: Option<(usize, f64, f64)> = None;
+    let mut out: Option<(usize, f64, f64, f64)> = None;
     for (i, c) in candidates.iter().enumerate() {
         let p = p_of(c);
-        let v = value(p, c.distance_m.unwrap_or(f64::INFINITY));
-        if out.is_none_or(|(_, _, best)| v > best) {
-            out = Some((i, p, v));
+        let d = c.distance_m.unwrap_or(f64::INFINITY);
+        let v = value(p, d);
+        if out.is_none_or(|(_, _, best, best_d)| v > best || (v == best && d < best_d)) {
+            out = Some((i, p, v, d));
         }
     }
-    out.map(|(i, p, _)| (i, p))
+    out.map(|(i, p, _, _)| (i, p))
 }
 
 #[cfg(test)]
@@ -74,5 +78,17 @@ mod tests {
         let p = |x: &Candidate| if x.id == "near" { 0.1 } else { 0.6 };
         assert_eq!(pick(&cands, p).map(|(i, _)| i), Some(1));
         assert_eq!(pick(&[], |_| 1.0), None);
+    }
+
+    #[test]
+    fn with_no_chance_anywhere_the_nearest_goes_first() {
+        let cands = [c("far", 9.0), c("near", 2.0), c("nearer", 2.0 - 1e-9)];
+        assert_eq!(pick(&cands, |_| 0.0).map(|(i, _)| i), Some(2));
+        let same = [c("a", 3.0), c("b", 3.0)];
+        assert_eq!(
+            pick(&same, |_| 0.0).map(|(i, _)| i),
+            Some(0),
+            "then the earlier"
+        );
     }
 }

@@ -224,14 +224,20 @@ pub struct CommonsenseParams {
     pub context_weight: f64,
     /// member containers of a room or area,
     pub member_weight: f64,
-    /// the room prior of a room or frontier,
+    /// the room prior of a room,
     pub room_weight: f64,
+    /// the room prior of a frontier in a room of known type (what may lie beyond it:
+    /// the room's best place, which is often already in view as an area or container),
+    pub frontier_weight: f64,
     /// an area's function label,
     pub label_weight: f64,
     /// an object candidate's co-occurrence with the target,
     pub object_weight: f64,
     /// and the prior of a frontier into an unknown room.
     pub unknown_prior: f64,
+    /// Whether the placement knowledge also holds BEHAVIOR-1K's rows for the objects
+    /// Housekeep lacks (their initial states in 1016 household activities).
+    pub behavior_table: bool,
     /// Containers of one function closer than this (metres) form one area.
     pub area_link_m: f64,
     /// Area partition: weight of the carried objects against the container name.
@@ -275,9 +281,11 @@ impl Default for CommonsenseParams {
             context_weight: 0.3,
             member_weight: 0.5,
             room_weight: 0.6,
+            frontier_weight: 0.6,
             label_weight: 0.3,
             object_weight: 0.5,
             unknown_prior: 0.1,
+            behavior_table: false,
             area_link_m: 3.0,
             carried_weight: 0.5,
             room_temperature: 0.05,
@@ -520,6 +528,7 @@ impl Params {
             ("commonsense.context_weight", c.context_weight),
             ("commonsense.member_weight", c.member_weight),
             ("commonsense.room_weight", c.room_weight),
+            ("commonsense.frontier_weight", c.frontier_weight),
             ("commonsense.label_weight", c.label_weight),
             ("commonsense.object_weight", c.object_weight),
             ("commonsense.unknown_prior", c.unknown_prior),
