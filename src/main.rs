@@ -54,6 +54,14 @@ enum Command {
     /// Which of a deployment's nodes are alive, the task and the base's safety status.
     #[command(after_help = "Example: cmar status --config config/deploy/fetch.toml")]
     Status(cmar_harness::operator::StatusArgs),
+    /// Record every payload on a robot's keys (and the LLM keys) into an MCAP file.
+    #[command(after_help = "Example: cmar record --out run.mcap --endpoint tcp/127.0.0.1:7447")]
+    Record(cmar_harness::record::RecordArgs),
+    /// Publish an MCAP recording again, at its pace or faster; robot commands left out.
+    #[command(
+        after_help = "Example: cmar replay run.mcap --rate max --endpoint tcp/127.0.0.1:7447"
+    )]
+    Replay(cmar_harness::replay::ReplayArgs),
     /// What the robot's memory store keeps (show), or forget it (clear).
     #[command(subcommand)]
     #[command(after_help = "Example: cmar memory show --config config/deploy/fetch.toml")]
@@ -146,6 +154,12 @@ enum BenchCommand {
     /// Seeded episodes through roscore, the ROS emulator and the hardware bridge, side by
     /// side with the headless sim.
     SimRos(cmar_bench::sim_ros::SimRosBenchArgs),
+    /// MCAP recording: a 15 Hz 640 x 480 RGB-D stream through a router into `cmar record`'s
+    /// recorder, read back and counted.
+    #[command(
+        after_help = "Example: cmar bench record --seconds 60 --out results/bench-record.txt"
+    )]
+    Record(cmar_bench::record::RecordBenchArgs),
     /// A stand-in actuation peer for `cmar bench hw`: a constant command at 10 Hz on
     /// `actuation/cmd_vel` until killed.
     #[command(hide = true)]
@@ -174,6 +188,8 @@ fn main() -> ExitCode {
         Command::Deploy(cmd) => cmar_harness::roles::run(&cmd),
         Command::Task(args) => cmar_harness::operator::task(&args),
         Command::Status(args) => cmar_harness::operator::status(&args),
+        Command::Record(args) => cmar_harness::record::run(&args),
+        Command::Replay(args) => cmar_harness::replay::run(&args),
         Command::Memory(cmd) => cmar_harness::memory_cmd::run(&cmd),
         Command::SimRos(args) => cmar_harness::sim_ros::run(&args),
         Command::Episode(args) => episode::run(&args),
@@ -193,6 +209,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Commonsense(args)) => commonsense_cmd::run(&args),
         Command::Bench(BenchCommand::Fuzz(args)) => bench_fuzz::run(&args),
         Command::Bench(BenchCommand::Hw(args)) => bench_hw::run(&args),
+        Command::Bench(BenchCommand::Record(args)) => cmar_bench::record::run(&args),
         Command::Bench(BenchCommand::SimRos(args)) => cmar_bench::sim_ros::run(&args),
         Command::Bench(BenchCommand::Pulse(args)) => cmar_bench::stop_trials::pulse(&args),
     };

@@ -2,7 +2,7 @@
 //! in `suite`, statistics in `stats`, reports in `report` and run-to-run comparisons in
 //! `compare`, sharded runs and their merge in `shard`), the paper's evaluation tables (`eval`), and the benchmarks of the parts:
 //! transport, mapping, the head camera, commonsense, the decoders (`fuzz`) and the
-//! hardware bridge against a real roscore (`hardware`).
+//! hardware bridge against a real roscore (`hardware`), and the MCAP recorder (`record`).
 
 pub mod commonsense;
 pub mod compare;
@@ -11,6 +11,7 @@ pub mod figure;
 pub mod fuzz;
 pub mod hardware;
 pub mod map;
+pub mod record;
 pub mod render;
 pub mod report;
 pub mod robot_cpu;

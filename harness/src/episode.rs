@@ -70,6 +70,10 @@ pub struct EpisodeArgs {
     /// oracle (the world generator's own tables) or mix:λ (λ·oracle + (1 − λ)·embedded).
     #[arg(long, value_name = "PRIOR")]
     pub prior: Option<cmar_commonsense::Prior>,
+    /// Record every payload of the episode on the robot's keys into this MCAP file
+    /// (`cmar record`'s format). Needs `--executor zenoh`: lockstep has no bus.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     #[command(flatten)]
     pub net: crate::net::NetArgs,
 }
@@ -290,6 +294,19 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     }
     let _router = crate::net::open_router(&net)?;
     let keys = Keys::new(&params.robot.id)?;
+    // Recording starts before any node, so the file holds the episode from tick 0.
+    let recording = match &args.record {
+        Some(path) => {
+            let session = zenoh::open(crate::net::edge_config(&net)?)
+                .wait()
+                .map_err(|e| anyhow!("opening the recorder's zenoh session: {e}"))?;
+            let exprs = crate::record::default_keys(&keys);
+            let recorder =
+                crate::record::Recorder::start(&session, &exprs, path, &params.robot.id)?;
+            Some((session, recorder))
+        }
+        None => None,
+    };
     let nodes = graphs::robot_nodes(
         &keys,
         params,
@@ -304,6 +321,13 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
     stop.store(true, Ordering::SeqCst);
     for h in handles {
         h.join()?;
+    }
+    if let (Some((_session, recorder)), Some(path)) = (recording, &args.record) {
+        let counts = recorder.finish()?;
+        eprintln!(
+            "{}",
+            crate::record::describe(&counts, path, started.elapsed().as_secs_f64())
+        );
     }
     result
 }
@@ -434,6 +458,9 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
         params.commonsense.prior = prior.to_string();
     }
     let episode = load_episode(args, &params)?;
+    if args.record.is_some() && executor != Executor::Zenoh {
+        bail!("--record needs --executor zenoh: the lockstep executor has no bus to record");
+    }
     let (outcome, trace) = match executor {
         Executor::Lockstep => {
             let (o, t) = run_lockstep(&params, &episode, &args.planner, None, args.verbose)?;

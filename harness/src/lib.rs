@@ -21,6 +21,8 @@ pub mod memory_store;
 pub mod net;
 pub mod operator;
 pub mod pybullet;
+pub mod record;
+pub mod replay;
 pub mod roles;
 pub mod secure;
 pub mod sim_ros;
