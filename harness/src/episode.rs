@@ -154,6 +154,8 @@ pub struct Trace {
     /// The planner's decisions in order, `step: action`.
     pub decisions: Vec<String>,
     pub bev: Option<Arc<cmar_msgs::BevMap>>,
+    /// Scene ids of the containers opened, in the order they were opened (under
+    /// lockstep; a zenoh run's trace is re-run under lockstep for its picture).
     pub opened: Vec<String>,
 }
 
@@ -205,6 +207,9 @@ pub fn run_lockstep(
     let odom_tap = bus.tap(&keys.odom());
     let bev_tap = bus.tap(&keys.bev());
     let plan_tap = bus.tap(&keys.plan());
+    let articulate_tap = bus.tap(&keys.articulate());
+    // What was open at each open request: the order containers were opened in.
+    let mut open_snapshots: Vec<Vec<String>> = Vec::new();
     let log_taps = if verbose {
         vec![
             bus.tap(&keys.plan()),
@@ -233,6 +238,11 @@ pub fn run_lockstep(
         for input in bus.drain_tap(odom_tap) {
             if let Msg::Odometry(o) = input.stamped.msg {
                 trace.trajectory.push(o.pose);
+            }
+        }
+        if !bus.drain_tap(articulate_tap).is_empty() {
+            if let Ok(Msg::GroundTruth(gt)) = bus.query(&keys.ground_truth(), None) {
+                open_snapshots.push(gt.opened.clone());
             }
         }
         for input in bus.drain_tap(plan_tap) {
@@ -267,7 +277,9 @@ pub fn run_lockstep(
         other => bail!("ground truth answered with {}", other.schema()),
     };
     let status = status.ok_or_else(|| anyhow!("the planner never reported a task status"))?;
-    trace.opened = gt.opened.clone();
+    open_snapshots.push(gt.opened.clone());
+    trace.opened =
+        cmar_sim::episode_picture::first_appearances(open_snapshots.iter().map(|s| s.as_slice()));
     Ok((
         outcome(&status, &gt, started.elapsed().as_secs_f64()),
         trace,
@@ -473,7 +485,27 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
             Some(t) => t,
             None => run_lockstep(&params, &episode, &args.planner, None, false)?.1,
         };
-        render(&episode, &trace, path)?;
+        // No wall time: the same episode draws the same picture.
+        let title = format!(
+            "{}: {} with {} - {}, SPL {:.3}, OI {}, DT {:.2} m{}",
+            episode.scene.name,
+            asked(&episode),
+            args.planner,
+            if outcome.success {
+                "found"
+            } else {
+                "not found"
+            },
+            outcome.spl,
+            outcome.oi,
+            outcome.dt,
+            outcome
+                .failure
+                .as_ref()
+                .map(|f| format!(" ({f})"))
+                .unwrap_or_default()
+        );
+        render(&episode, &trace, &title, path)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&outcome)?);
@@ -492,7 +524,7 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     Ok(())
 }
 
-fn render(episode: &Episode, trace: &Trace, path: &PathBuf) -> Result<()> {
+fn render(episode: &Episode, trace: &Trace, title: &str, path: &PathBuf) -> Result<()> {
     let targets: Vec<String> = episode
         .scene
         .objects
@@ -500,12 +532,15 @@ fn render(episode: &Episode, trace: &Trace, path: &PathBuf) -> Result<()> {
         .filter(|o| o.category == episode.target)
         .map(|o| o.id.clone())
         .collect();
-    let img = cmar_sim::render_topdown(
+    let img = cmar_sim::episode_picture::episode_picture(
         &episode.scene,
-        &trace.trajectory,
-        &trace.opened,
-        &targets,
-        trace.bev.as_deref(),
+        &cmar_sim::episode_picture::EpisodeMarks {
+            trajectory: &trace.trajectory,
+            opened: &trace.opened,
+            targets: &targets,
+            bev: trace.bev.as_deref(),
+            title,
+        },
     );
     img.save(path)
         .with_context(|| format!("writing {}", path.display()))?;

@@ -23,6 +23,7 @@ pub mod operator;
 pub mod pybullet;
 pub mod record;
 pub mod replay;
+pub mod resimulate;
 pub mod roles;
 pub mod secure;
 pub mod sim_ros;

@@ -39,6 +39,15 @@ pub struct ReplayArgs {
     /// the e-stop).
     #[arg(long)]
     pub with_commands: bool,
+    /// Publish nothing: re-run this node (one that sends no queries: perception,
+    /// mapping) on the recorded inputs under lockstep, with --params, and check that it
+    /// reproduces its recorded outputs byte for byte.
+    #[arg(long, value_name = "NODE")]
+    pub into: Option<String>,
+    /// With --into: the method the recording ran (it picks the map's room segmentation
+    /// for moma-llm-hydra).
+    #[arg(long, default_value = "cmar")]
+    pub planner: String,
     #[command(flatten)]
     pub net: crate::net::NetArgs,
 }
@@ -60,37 +69,39 @@ pub fn is_command(topic: &str) -> bool {
     matches!((parts.next(), parts.next(), parts.next()), (Some("cmar"), Some(_), Some(rest)) if COMMAND_KEYS.contains(&rest))
 }
 
-/// The contract version a recording was made under, from its `cmar` metadata record
-/// (written first, so a file cut short has it too); an error naming the file when it
-/// has none (not a `cmar record` file).
-pub fn recorded_contract_version(bytes: &[u8], path: &Path) -> Result<u32> {
+/// The `cmar` metadata record of a recording (robot, contract_version, keys), which the
+/// recorder writes first, so a file cut short has it too; an error naming the file when
+/// it has none (not a `cmar record` file).
+pub fn recorded_metadata(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, String>> {
     let records = mcap::read::LinearReader::new_with_options(bytes, IgnoreEndMagic.into())
         .with_context(|| format!("{}: not an MCAP file", path.display()))?;
     for record in records {
-        let Ok(mcap::records::Record::Metadata(meta)) = record else {
-            // A cut file ends in a partial record: what came before is all there is.
-            if record.is_err() {
-                break;
+        match record {
+            Ok(mcap::records::Record::Metadata(meta)) if meta.name == "cmar" => {
+                return Ok(meta.metadata)
             }
-            continue;
-        };
-        if meta.name != "cmar" {
-            continue;
+            Ok(_) => {}
+            // A cut file ends in a partial record: what came before is all there is.
+            Err(_) => break,
         }
-        let v = meta.metadata.get("contract_version").ok_or_else(|| {
-            anyhow!(
-                "{}: the cmar metadata has no contract_version",
-                path.display()
-            )
-        })?;
-        return v.parse().with_context(|| {
-            format!("{}: contract_version {v:?} is not a number", path.display())
-        });
     }
     bail!(
         "{}: no cmar metadata record: not a `cmar record` file",
         path.display()
     )
+}
+
+/// The contract version a recording was made under.
+pub fn recorded_contract_version(bytes: &[u8], path: &Path) -> Result<u32> {
+    let meta = recorded_metadata(bytes, path)?;
+    let v = meta.get("contract_version").ok_or_else(|| {
+        anyhow!(
+            "{}: the cmar metadata has no contract_version",
+            path.display()
+        )
+    })?;
+    v.parse()
+        .with_context(|| format!("{}: contract_version {v:?} is not a number", path.display()))
 }
 
 /// The contract version this build speaks.
@@ -115,6 +126,15 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
              {current}, whose payloads differ: replay it with the cmar it was recorded with",
             args.file.display()
         );
+    }
+    if let Some(node) = &args.into {
+        let robot = recorded_metadata(&bytes, &args.file)?
+            .get("robot")
+            .cloned()
+            .ok_or_else(|| anyhow!("{}: the cmar metadata names no robot", args.file.display()))?;
+        let report = into_node(args, &bytes, &robot, node)?;
+        println!("{}", report.line(node));
+        return Ok(());
     }
     let filters = args
         .keys
@@ -200,6 +220,73 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         }
     );
     Ok(())
+}
+
+/// Re-runs `node` of the recording's robot graph on the recording (`--into`). Only a
+/// node that sends no queries can be: a recording holds no replies, and the bridge's
+/// outputs come from a world, not from its inputs.
+fn into_node(
+    args: &ReplayArgs,
+    bytes: &[u8],
+    robot: &str,
+    node: &str,
+) -> Result<crate::resimulate::Reproduced> {
+    let params =
+        crate::graphs::params_for(&args.planner, &crate::net::load_params(&args.net.params)?);
+    let keys = cmar_msgs::Keys::new(robot)?;
+    let bridge = Box::new(cmar_sim::SimNode::new(params.clone())?);
+    let nodes = crate::graphs::robot_nodes_behind(&keys, &params, bridge, "greedy", None, None)?;
+    let graph = cmar_node::Graph::new(nodes.iter().map(|n| n.spec()).collect(), &keys.sim_all())?;
+    let replayable: Vec<String> = nodes
+        .iter()
+        .skip(1)
+        .map(|n| n.spec())
+        .filter(|s| s.queries.is_empty())
+        .map(|s| s.name)
+        .collect();
+    let Some(spec) = nodes.iter().map(|n| n.spec()).find(|s| s.name == node) else {
+        bail!(
+            "--into {node}: no such node; a recording can re-run {}",
+            replayable.join(", ")
+        );
+    };
+    if !replayable.contains(&spec.name) {
+        let why = if spec.queries.is_empty() {
+            "it is the bridge, whose outputs come from a world".to_string()
+        } else {
+            format!(
+                "it queries {}, whose replies a recording does not hold",
+                spec.queries.join(", ")
+            )
+        };
+        bail!(
+            "--into {node}: {why}; a recording can re-run {}",
+            replayable.join(", ")
+        );
+    }
+    let node = nodes
+        .into_iter()
+        .find(|n| n.spec().name == node)
+        .ok_or_else(|| anyhow!("--into {node}: no such node in the robot graph"))?;
+    let mut recording = Vec::new();
+    for (i, message) in
+        mcap::MessageStream::new_with_options(bytes, IgnoreEndMagic.into())?.enumerate()
+    {
+        let Ok(message) = message else { break };
+        let key = message.channel.topic.clone();
+        let encoding = message.channel.message_encoding.clone();
+        let Ok(stamped) = cmar_msgs::decode(&encoding, &message.data, None) else {
+            // Not a cmar payload (another tool's key under the same prefix): not an input.
+            tracing::debug!("message {i} on {key} does not decode as {encoding}");
+            continue;
+        };
+        recording.push(crate::resimulate::Recorded {
+            key,
+            payload: message.data.into_owned(),
+            stamped,
+        });
+    }
+    crate::resimulate::resimulate(node, &graph, recording)
 }
 
 /// Undeclares every publisher; the number of keys they published on.

@@ -190,3 +190,56 @@ def test_a_recording_of_another_contract_version_is_refused_by_name(tmp_path):
     assert run.returncode != 0
     assert "recorded under contract version 999" in run.stderr, run.stderr
     assert "replayed" not in run.stdout
+
+
+def test_replay_into_mapping_reproduces_every_map_message_byte_for_byte(recording):
+    path, _, _ = recording
+    with open(path, "rb") as f:
+        maps = sum(1 for _, c, _ in mcap_reader.make_reader(f).iter_messages()
+                   if c.topic.endswith(("/map/bev", "/map/topology")))
+    assert maps > 0
+    run = subprocess.run([str(CMAR), "replay", str(path), "--into", "mapping"], cwd=REPO,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert f"mapping: {maps} of {maps} recorded outputs reproduced byte for byte" in run.stdout, \
+        run.stdout
+    refused = subprocess.run([str(CMAR), "replay", str(path), "--into", "actuation"], cwd=REPO,
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode != 0
+    assert "it queries cmar/fetch/map/path" in refused.stderr, refused.stderr
+
+
+def test_replay_into_mapping_names_a_map_message_that_differs(recording, tmp_path):
+    """One bit of one recorded map (the 5th BEV) flipped: the re-run says where."""
+    from mcap.writer import Writer
+
+    path, _, _ = recording
+    changed = tmp_path / "changed.mcap"
+    with open(path, "rb") as f, open(changed, "wb") as out:
+        reader = mcap_reader.make_reader(f)
+        header = reader.get_header()
+        w = Writer(out)
+        w.start(profile=header.profile, library="test")
+        for name, meta in ((m.name, m.metadata) for m in reader.iter_metadata()):
+            w.add_metadata(name, meta)
+        schemas, channels, bevs = {}, {}, 0
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                          schemas[schema.id])
+            data = bytearray(message.data)
+            if channel.topic.endswith("/map/bev"):
+                bevs += 1
+                if bevs == 5:
+                    data[-1] ^= 1
+            w.add_message(channels[channel.id], log_time=message.log_time,
+                          publish_time=message.publish_time, data=bytes(data),
+                          sequence=message.sequence)
+        w.finish()
+    run = subprocess.run([str(CMAR), "replay", str(changed), "--into", "mapping"], cwd=REPO,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode != 0
+    assert "mapping's output #5 on cmar/fetch/map/bev" in run.stderr, run.stderr
+    assert "differs from the recording" in run.stderr, run.stderr

@@ -5,6 +5,7 @@
 
 pub mod camera;
 pub mod episode;
+pub mod episode_picture;
 pub mod findable;
 pub mod font;
 pub mod gen;

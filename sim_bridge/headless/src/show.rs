@@ -81,7 +81,7 @@ fn short(category: &str) -> String {
 }
 
 /// Area centroid of a simple polygon (vertex mean if degenerate).
-fn centroid(poly: &[[f64; 2]]) -> [f64; 2] {
+pub(crate) fn centroid(poly: &[[f64; 2]]) -> [f64; 2] {
     let a = polygon_area(poly);
     let n = poly.len();
     if a.abs() < 1e-9 || n == 0 {
