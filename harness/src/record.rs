@@ -1,6 +1,6 @@
 //! MCAP recording of a zenoh session: every payload on a robot's keys (and the LLM keys),
-//! as it travelled, into an MCAP file that Foxglove, the `mcap` CLI and the Python `mcap`
-//! package read. One channel per key expression, its message encoding the payload's zenoh
+//! as it travelled, into a plain MCAP file (any MCAP reader opens it; the payloads need
+//! cmar's codec). One channel per key expression, its message encoding the payload's zenoh
 //! encoding string (`application/bincode;cmar.Odometry/2`); one schema record per cmar
 //! schema and version, whose data names the body type and the contract version. The
 //! contract's registry (every schema's fields in wire order) is attached, so a reader
