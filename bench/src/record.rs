@@ -21,6 +21,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 use crate::eval::tour_poses;
+use crate::transport::config;
 
 #[derive(clap::Args, Debug)]
 pub struct RecordBenchArgs {
@@ -45,19 +46,6 @@ pub struct RecordBenchArgs {
     /// Also write the report here.
     #[arg(long)]
     pub out: Option<PathBuf>,
-}
-
-fn config(mode: &str, endpoints: (&str, &str)) -> Result<zenoh::Config> {
-    let mut c = zenoh::Config::default();
-    for (k, v) in [
-        ("mode", mode),
-        ("scouting/multicast/enabled", "false"),
-        ("scouting/gossip/enabled", "false"),
-        endpoints,
-    ] {
-        c.insert_json5(k, v).map_err(|e| anyhow!("{k}: {e}"))?;
-    }
-    Ok(c)
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32)> {
@@ -113,10 +101,13 @@ pub fn run(args: &RecordBenchArgs) -> Result<()> {
     let frames = frames(args)?;
     let keys = Keys::new("bench")?;
     let endpoint = format!("[\"tcp/127.0.0.1:{}\"]", args.port);
-    let router = zenoh::open(config("\"router\"", ("listen/endpoints", &endpoint))?)
-        .wait()
-        .map_err(|e| anyhow!("opening the router: {e}"))?;
-    let client = || config("\"client\"", ("connect/endpoints", &endpoint));
+    let router = zenoh::open(config(&[
+        ("mode", "\"router\""),
+        ("listen/endpoints", &endpoint),
+    ])?)
+    .wait()
+    .map_err(|e| anyhow!("opening the router: {e}"))?;
+    let client = || config(&[("mode", "\"client\""), ("connect/endpoints", &endpoint)]);
     let recorder_session = zenoh::open(client()?)
         .wait()
         .map_err(|e| anyhow!("opening the recorder's session: {e}"))?;

@@ -52,7 +52,8 @@ enum Path {
     CmarWall,
 }
 
-fn config(json: &[(&str, &str)]) -> Result<zenoh::Config> {
+/// A zenoh config with scouting off and `json` inserted.
+pub(crate) fn config(json: &[(&str, &str)]) -> Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     c.insert_json5("scouting/multicast/enabled", "false")
         .map_err(|e| anyhow!("{e}"))?;

@@ -126,6 +126,15 @@ pub struct Recorder {
     path: PathBuf,
 }
 
+/// The contract version of a registry (`crate::contract::registry_json`).
+pub fn contract_version(registry: &str) -> Result<u32> {
+    serde_json::from_str::<serde_json::Value>(registry)?
+        .get("contract_version")
+        .and_then(|v| v.as_u64())
+        .map(|v| v as u32)
+        .ok_or_else(|| anyhow!("the contract registry has no contract_version"))
+}
+
 /// The key expressions `cmar record` takes by default: the robot's and the LLM gateway's.
 pub fn default_keys(keys: &Keys) -> Vec<String> {
     vec![format!("{}/**", keys.root()), "cmar/llm/**".to_string()]
@@ -145,11 +154,7 @@ impl Recorder {
             .create(BufWriter::new(file))
             .with_context(|| format!("starting the MCAP file {}", path.display()))?;
         let registry = crate::contract::registry_json()?;
-        let contract_version = serde_json::from_str::<serde_json::Value>(&registry)?
-            .get("contract_version")
-            .and_then(|v| v.as_u64())
-            .ok_or_else(|| anyhow!("the contract registry has no contract_version"))?
-            as u32;
+        let contract_version = contract_version(&registry)?;
         let mut metadata = BTreeMap::new();
         metadata.insert("robot".to_string(), robot.to_string());
         metadata.insert("contract_version".to_string(), contract_version.to_string());

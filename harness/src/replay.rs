@@ -106,12 +106,7 @@ pub fn recorded_contract_version(bytes: &[u8], path: &Path) -> Result<u32> {
 
 /// The contract version this build speaks.
 pub fn current_contract_version() -> Result<u32> {
-    let registry: serde_json::Value = serde_json::from_str(&crate::contract::registry_json()?)?;
-    registry
-        .get("contract_version")
-        .and_then(|v| v.as_u64())
-        .map(|v| v as u32)
-        .ok_or_else(|| anyhow!("the contract registry has no contract_version"))
+    crate::record::contract_version(&crate::contract::registry_json()?)
 }
 
 pub fn run(args: &ReplayArgs) -> Result<()> {

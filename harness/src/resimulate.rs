@@ -116,9 +116,7 @@ pub fn resimulate(
     }
     for tick in 0..=last_tick {
         let mut inbox = inboxes.remove(&tick).unwrap_or_default();
-        inbox.sort_by(|a, b| {
-            (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(b.stamped.tick, &b.key, b.stamped.seq))
-        });
+        inbox.sort_by(Input::delivery_order);
         let mut port = NoQueries;
         let mut ctx = Ctx::new(tick, &mut port);
         for input in &inbox {

@@ -180,13 +180,7 @@ impl Lockstep {
         for i in 0..self.nodes.len() {
             let mut node = self.nodes[i].take().expect("node present between turns");
             let mut inbox = std::mem::take(&mut self.inboxes[i]);
-            inbox.sort_by(|a, b| {
-                (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(
-                    b.stamped.tick,
-                    &b.key,
-                    b.stamped.seq,
-                ))
-            });
+            inbox.sort_by(Input::delivery_order);
             let name = self.graph.spec(i).name.clone();
             let outputs = {
                 let mut port = LockPort {

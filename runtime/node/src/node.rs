@@ -79,6 +79,16 @@ impl Input {
     pub fn msg(&self) -> &Msg {
         &self.stamped.msg
     }
+
+    /// The order every executor hands a node its inputs of one tick in: by the tick they
+    /// were published at, then key, then sequence number.
+    pub fn delivery_order(&self, other: &Input) -> std::cmp::Ordering {
+        (self.stamped.tick, &self.key, self.stamped.seq).cmp(&(
+            other.stamped.tick,
+            &other.key,
+            other.stamped.seq,
+        ))
+    }
 }
 
 /// An error a node reports; the executor logs it with the node's name and goes on.

@@ -142,9 +142,7 @@ impl TickScheduler {
                 },
             });
         self.pending = later;
-        now.sort_by(|(_, a), (_, b)| {
-            (a.stamped.tick, &a.key, a.stamped.seq).cmp(&(b.stamped.tick, &b.key, b.stamped.seq))
-        });
+        now.sort_by(|(_, a), (_, b)| a.delivery_order(b));
         self.next += 1;
         // Forget bookkeeping no later tick can need.
         let keep_from = self.next.saturating_sub(1);
