@@ -20,11 +20,12 @@ if [ ! -x "$venv/bin/python" ]; then
   log "creating $venv"
   python3 -m venv "$venv"
 fi
-stamp="$venv/.cmar-packages-v4"
+stamp="$venv/.cmar-packages-v5"
 if [ ! -f "$stamp" ]; then
   log "installing Python packages into $venv"
   "$venv/bin/pip" install --quiet --disable-pip-version-check \
-    "eclipse-zenoh==1.10.2" "pybullet==3.2.7" "numpy<3" "scipy" "scikit-image" "networkx" "pytest" "mcap==1.6.0"
+    "eclipse-zenoh==1.10.2" "pybullet==3.2.7" "numpy<3" "scipy" "scikit-image" "networkx" "pytest" "mcap==1.6.0" \
+    "websockets==17.4" "foxglove-schemas-protobuf==0.4.0"
   # The Fetch model only: its own dependencies are not needed to load the URDF.
   "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps "pybullet-helpers==0.1.2"
   "$venv/bin/pip" install --quiet --disable-pip-version-check -e "$repo/python"

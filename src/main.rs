@@ -62,6 +62,10 @@ enum Command {
         after_help = "Example: cmar replay run.mcap --rate max --endpoint tcp/127.0.0.1:7447"
     )]
     Replay(cmar_harness::replay::ReplayArgs),
+    /// Show a robot live in the Foxglove app: camera, map, graph, F3DSG and decisions over
+    /// the Foxglove WebSocket protocol, and optionally into an MCAP file.
+    #[command(after_help = "Example: cmar view --port 8765 --endpoint tcp/127.0.0.1:7447")]
+    View(cmar_harness::view::ViewArgs),
     /// What the robot's memory store keeps (show), or forget it (clear).
     #[command(subcommand)]
     #[command(after_help = "Example: cmar memory show --config config/deploy/fetch.toml")]
@@ -160,6 +164,10 @@ enum BenchCommand {
         after_help = "Example: cmar bench record --seconds 60 --out results/bench-record.txt"
     )]
     Record(cmar_bench::record::RecordBenchArgs),
+    /// The Foxglove viewer's cost: the same zenoh episode plain and with `cmar view`'s
+    /// viewer and a subscribed WebSocket client, in alternating pairs.
+    #[command(after_help = "Example: cmar bench view --pairs 10 --out results/bench-view.txt")]
+    View(cmar_bench::view::ViewBenchArgs),
     /// A stand-in actuation peer for `cmar bench hw`: a constant command at 10 Hz on
     /// `actuation/cmd_vel` until killed.
     #[command(hide = true)]
@@ -190,6 +198,7 @@ fn main() -> ExitCode {
         Command::Status(args) => cmar_harness::operator::status(&args),
         Command::Record(args) => cmar_harness::record::run(&args),
         Command::Replay(args) => cmar_harness::replay::run(&args),
+        Command::View(args) => cmar_harness::view::run(&args),
         Command::Memory(cmd) => cmar_harness::memory_cmd::run(&cmd),
         Command::SimRos(args) => cmar_harness::sim_ros::run(&args),
         Command::Episode(args) => episode::run(&args),
@@ -210,6 +219,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Fuzz(args)) => bench_fuzz::run(&args),
         Command::Bench(BenchCommand::Hw(args)) => bench_hw::run(&args),
         Command::Bench(BenchCommand::Record(args)) => cmar_bench::record::run(&args),
+        Command::Bench(BenchCommand::View(args)) => cmar_bench::view::run(&args),
         Command::Bench(BenchCommand::SimRos(args)) => cmar_bench::sim_ros::run(&args),
         Command::Bench(BenchCommand::Pulse(args)) => cmar_bench::stop_trials::pulse(&args),
     };

@@ -29,18 +29,7 @@ const BACKGROUND: [u8; 3] = [255, 255, 255];
 const INK: [u8; 3] = [40, 40, 40];
 const GRID: [u8; 3] = [225, 225, 225];
 /// Distinguishable on white, in the order methods come.
-const COLOURS: &[[u8; 3]] = &[
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [127, 127, 127],
-    [188, 189, 34],
-    [23, 190, 207],
-];
+const COLOURS: &[[u8; 3]] = &cmar_sim::render::TABLEAU_10;
 
 /// A metric of the figure: its title and how to read it from a summary.
 struct Metric {

@@ -2,7 +2,8 @@
 //! in `suite`, statistics in `stats`, reports in `report` and run-to-run comparisons in
 //! `compare`, sharded runs and their merge in `shard`), the paper's evaluation tables (`eval`), and the benchmarks of the parts:
 //! transport, mapping, the head camera, commonsense, the decoders (`fuzz`) and the
-//! hardware bridge against a real roscore (`hardware`), and the MCAP recorder (`record`).
+//! hardware bridge against a real roscore (`hardware`), the MCAP recorder (`record`) and the
+//! Foxglove viewer's cost to an episode (`view`).
 
 pub mod commonsense;
 pub mod compare;
@@ -23,3 +24,4 @@ mod suite;
 pub mod suites;
 pub mod sweep;
 pub mod transport;
+pub mod view;

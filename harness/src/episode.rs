@@ -74,6 +74,14 @@ pub struct EpisodeArgs {
     /// (`cmar record`'s format). Needs `--executor zenoh`: lockstep has no bus.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Serve the episode to the Foxglove app on this port of 127.0.0.1 (`cmar view`'s
+    /// channels; 0 picks a free port). Needs `--executor zenoh`.
+    #[arg(long, value_name = "PORT")]
+    pub view: Option<u16>,
+    /// With --view: before the robot starts, wait up to this many seconds for a Foxglove
+    /// client to subscribe to every channel.
+    #[arg(long, value_name = "SECONDS", requires = "view")]
+    pub view_wait: Option<f64>,
     #[command(flatten)]
     pub net: crate::net::NetArgs,
 }
@@ -294,7 +302,6 @@ pub fn decision_line(d: &cmar_msgs::PlanDecision) -> String {
 /// Runs an episode over zenoh: an in-process router, every node in its own session, and
 /// a supervisor session that resets the bridge, waits for the end and reads the metrics.
 pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Result<Outcome> {
-    let started = Instant::now();
     let mut net = args.net.clone();
     let port = net
         .endpoint
@@ -319,6 +326,12 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
         }
         None => None,
     };
+    let viewing = match args.view {
+        Some(port) => Some(start_view(&net, &keys, port, args.view_wait)?),
+        None => None,
+    };
+    // The wall time counts from here: a viewer's wait for its client is not the episode's.
+    let started = Instant::now();
     let nodes = graphs::robot_nodes(
         &keys,
         params,
@@ -341,7 +354,42 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
             crate::record::describe(&counts, path, started.elapsed().as_secs_f64())
         );
     }
+    if let Some((_session, viewer)) = viewing {
+        eprintln!("{}", crate::view::describe(&viewer.finish()?, None));
+    }
     result
+}
+
+/// The Foxglove viewer of `--view`, attached before any node starts.
+fn start_view(
+    net: &crate::net::NetArgs,
+    keys: &Keys,
+    port: u16,
+    wait: Option<f64>,
+) -> Result<(zenoh::Session, crate::view::Viewer)> {
+    let session = zenoh::open(crate::net::edge_config(net)?)
+        .wait()
+        .map_err(|e| anyhow!("opening the viewer's zenoh session: {e}"))?;
+    let mut viewer = crate::view::Viewer::serve(
+        keys,
+        &crate::view::ViewOptions {
+            host: "127.0.0.1".into(),
+            port,
+            mcap: None,
+            max_rate: crate::view::DEFAULT_MAX_RATE,
+        },
+    )?;
+    viewer.attach(&session)?;
+    eprintln!(
+        "Foxglove WebSocket server on ws://127.0.0.1:{}",
+        viewer.port()
+    );
+    if let Some(seconds) = wait {
+        if !viewer.wait_subscribed(Duration::from_secs_f64(seconds)) {
+            eprintln!("no Foxglove client subscribed within {seconds} s; starting anyway");
+        }
+    }
+    Ok((session, viewer))
 }
 
 pub fn supervise(
@@ -472,6 +520,9 @@ pub fn run_with(args: &EpisodeArgs, executor: Executor) -> Result<()> {
     let episode = load_episode(args, &params)?;
     if args.record.is_some() && executor != Executor::Zenoh {
         bail!("--record needs --executor zenoh: the lockstep executor has no bus to record");
+    }
+    if args.view.is_some() && executor != Executor::Zenoh {
+        bail!("--view needs --executor zenoh: the lockstep executor has no bus to watch");
     }
     let (outcome, trace) = match executor {
         Executor::Lockstep => {

@@ -28,6 +28,8 @@ pub mod roles;
 pub mod secure;
 pub mod sim_ros;
 pub mod sim_ros_head;
+pub mod view;
+pub mod view_convert;
 pub mod world_prior;
 
 pub use net::NetArgs;

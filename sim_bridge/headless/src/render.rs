@@ -13,6 +13,20 @@ use crate::structure::{Entity, Structure};
 pub const SCALE: f64 = 40.0;
 /// Blank border around the house (metres).
 pub const MARGIN: f64 = 0.5;
+/// Ten colours told apart on white and on a dark map (Tableau 10), for series and ids
+/// drawn side by side: the figures' methods, the Foxglove view's rooms and areas.
+pub const TABLEAU_10: [[u8; 3]; 10] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+    [188, 189, 34],
+    [23, 190, 207],
+];
 
 struct Canvas {
     img: RgbImage,
