@@ -322,6 +322,18 @@ pub fn run_zenoh(args: &EpisodeArgs, params: &Params, episode: &Episode) -> Resu
             let exprs = crate::record::default_keys(&keys);
             let recorder =
                 crate::record::Recorder::start(&session, &exprs, path, &params.robot.id)?;
+            // What `cmar replay --into` needs to re-run a node as it ran.
+            let text = toml::to_string(params).context("writing the parameters as TOML")?;
+            recorder.attach(
+                crate::record::PARAMS_ATTACHMENT,
+                "application/toml",
+                text.into_bytes(),
+            )?;
+            recorder.attach(
+                crate::record::PLANNER_ATTACHMENT,
+                "text/plain",
+                args.planner.clone().into_bytes(),
+            )?;
             Some((session, recorder))
         }
         None => None,

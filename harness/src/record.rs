@@ -135,6 +135,12 @@ pub fn contract_version(registry: &str) -> Result<u32> {
         .ok_or_else(|| anyhow!("the contract registry has no contract_version"))
 }
 
+/// The attachment of `cmar episode --record` holding the parameters its nodes ran with,
+/// which `cmar replay --into` re-runs a node with.
+pub const PARAMS_ATTACHMENT: &str = "params.toml";
+/// The attachment naming the method the episode ran (`--into` needs its graph).
+pub const PLANNER_ATTACHMENT: &str = "planner.txt";
+
 /// The key expressions `cmar record` takes by default: the robot's and the LLM gateway's.
 pub fn default_keys(keys: &Keys) -> Vec<String> {
     vec![format!("{}/**", keys.root()), "cmar/llm/**".to_string()]
@@ -205,6 +211,19 @@ impl Recorder {
             _subscribers: subscribers,
             path: path.to_path_buf(),
         })
+    }
+
+    /// Adds an attachment (say, the parameters the nodes run with) to the file.
+    pub fn attach(&self, name: &str, media_type: &str, data: Vec<u8>) -> Result<()> {
+        let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        s.writer.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.into(),
+            media_type: media_type.into(),
+            data: std::borrow::Cow::Owned(data),
+        })?;
+        Ok(())
     }
 
     /// What has been recorded so far.

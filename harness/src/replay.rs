@@ -40,14 +40,15 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub with_commands: bool,
     /// Publish nothing: re-run this node (one that sends no queries: perception,
-    /// mapping) on the recorded inputs under lockstep, with --params, and check that it
-    /// reproduces its recorded outputs byte for byte.
+    /// mapping) on the recorded inputs under lockstep and check that it reproduces its
+    /// recorded outputs byte for byte. It runs with the parameters the recording carries
+    /// (`cmar episode --record` attaches them), else with --params.
     #[arg(long, value_name = "NODE")]
     pub into: Option<String>,
     /// With --into: the method the recording ran (it picks the map's room segmentation
-    /// for moma-llm-hydra).
-    #[arg(long, default_value = "cmar")]
-    pub planner: String,
+    /// for moma-llm-hydra); by default the one the recording names, else cmar.
+    #[arg(long)]
+    pub planner: Option<String>,
     #[command(flatten)]
     pub net: crate::net::NetArgs,
 }
@@ -89,6 +90,22 @@ pub fn recorded_metadata(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, S
         "{}: no cmar metadata record: not a `cmar record` file",
         path.display()
     )
+}
+
+/// The data of the attachment `name`, when the recording has one (attachments come
+/// after the messages they were written among; a cut file keeps those before the cut).
+pub fn recorded_attachment(bytes: &[u8], name: &str) -> Result<Option<Vec<u8>>> {
+    let records = mcap::read::LinearReader::new_with_options(bytes, IgnoreEndMagic.into())?;
+    for record in records {
+        match record {
+            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.name == name => {
+                return Ok(Some(data.into_owned()))
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Ok(None)
 }
 
 /// The contract version a recording was made under.
@@ -226,8 +243,32 @@ fn into_node(
     robot: &str,
     node: &str,
 ) -> Result<crate::resimulate::Reproduced> {
-    let params =
-        crate::graphs::params_for(&args.planner, &crate::net::load_params(&args.net.params)?);
+    let recorded = |name: &str| -> Result<Option<String>> {
+        recorded_attachment(bytes, name)?
+            .map(|data| {
+                String::from_utf8(data)
+                    .with_context(|| format!("{}: {name} is not UTF-8", args.file.display()))
+            })
+            .transpose()
+    };
+    let planner = match (&args.planner, recorded(crate::record::PLANNER_ATTACHMENT)?) {
+        (Some(p), _) => p.clone(),
+        (None, Some(p)) => p,
+        (None, None) => "cmar".to_string(),
+    };
+    let base = match recorded(crate::record::PARAMS_ATTACHMENT)? {
+        Some(text) => {
+            let source = format!(
+                "{} ({})",
+                args.file.display(),
+                crate::record::PARAMS_ATTACHMENT
+            );
+            eprintln!("--into {node}: with the parameters recorded in {source}");
+            cmar_node::Params::from_toml(&text, &source)?
+        }
+        None => crate::net::load_params(&args.net.params)?,
+    };
+    let params = crate::graphs::params_for(&planner, &base);
     let keys = cmar_msgs::Keys::new(robot)?;
     let bridge = Box::new(cmar_sim::SimNode::new(params.clone())?);
     let nodes = crate::graphs::robot_nodes_behind(&keys, &params, bridge, "greedy", None, None)?;

@@ -243,3 +243,35 @@ def test_replay_into_mapping_names_a_map_message_that_differs(recording, tmp_pat
     assert run.returncode != 0
     assert "mapping's output #5 on cmar/fetch/map/bev" in run.stderr, run.stderr
     assert "differs from the recording" in run.stderr, run.stderr
+
+
+def test_replay_into_runs_the_node_with_the_parameters_the_episode_recorded(tmp_path):
+    """An episode mapped at 8 cm re-runs exactly under `--into` with no `--params` (the
+    default maps at 5 cm, which would differ in every grid): the recording carries the
+    parameters, and the planner, it ran with."""
+    if not CMAR.is_file():
+        assert os.environ.get("CI") != "true", f"{CMAR} is missing under CI=true"
+        pytest.skip(f"{CMAR} is not built")
+    text = (REPO / "config" / "cmar.toml").read_text()
+    assert "resolution = 0.05" in text
+    params = tmp_path / "coarse.toml"
+    params.write_text(text.replace("resolution = 0.05", "resolution = 0.08", 1))
+    path = tmp_path / "coarse.mcap"
+    run = subprocess.run(
+        [str(CMAR), "episode", "--executor", "zenoh", "--planner", "greedy", "--target", "fork",
+         "--seed", "2", "--params", str(params), "--record", str(path)],
+        cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    with open(path, "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        attached = {a.name: bytes(a.data).decode() for a in reader.iter_attachments()}
+    assert "resolution = 0.08" in attached["params.toml"]
+    assert attached["planner.txt"] == "greedy"
+    with open(path, "rb") as f:
+        maps = sum(1 for _, c, _ in mcap_reader.make_reader(f).iter_messages()
+                   if c.topic.endswith(("/map/bev", "/map/topology")))
+    again = subprocess.run([str(CMAR), "replay", str(path), "--into", "mapping"], cwd=REPO,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "with the parameters recorded in" in again.stderr, again.stderr
+    assert f"mapping: {maps} of {maps} recorded outputs reproduced byte for byte" in again.stdout
