@@ -76,6 +76,22 @@ pub fn build_reasoner(
     params: &Params,
     net: Option<&crate::net::NetArgs>,
 ) -> Result<Arc<dyn Reasoner>> {
+    let reasoner = backend_reasoner(params, net)?;
+    let delay = params.commonsense.round_trip_s;
+    Ok(if delay > 0.0 {
+        Arc::new(cmar_commonsense::DelayedReasoner::new(
+            reasoner,
+            std::time::Duration::from_secs_f64(delay),
+        ))
+    } else {
+        reasoner
+    })
+}
+
+fn backend_reasoner(
+    params: &Params,
+    net: Option<&crate::net::NetArgs>,
+) -> Result<Arc<dyn Reasoner>> {
     let cfg = &params.commonsense;
     let prior: Prior = cfg.prior.parse()?;
     if prior != Prior::Embedded {

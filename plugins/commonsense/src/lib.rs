@@ -12,6 +12,7 @@
 pub mod areas;
 pub mod backend;
 pub mod bench;
+pub mod delayed;
 pub mod embed;
 pub mod embedded;
 pub mod error;
@@ -30,6 +31,7 @@ pub mod types;
 pub mod validate;
 
 pub use backend::{from_params, load_embedded};
+pub use delayed::DelayedReasoner;
 pub use embed::{model_dir, Embeddings, MiniLm};
 pub use embedded::EmbeddedReasoner;
 pub use error::{CommonsenseError, Result};

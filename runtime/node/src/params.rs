@@ -266,6 +266,9 @@ pub struct CommonsenseParams {
     /// Edge gateway `cmar/llm/<gateway_name>/chat` and the robot's deadline for an answer.
     pub gateway_name: String,
     pub gateway_deadline_ms: u64,
+    /// Seconds added to every question, as an LLM's round trip would (0: none): what an
+    /// edge LLM costs a search, measured with any backend.
+    pub round_trip_s: f64,
 }
 
 impl Default for CommonsenseParams {
@@ -303,6 +306,7 @@ impl Default for CommonsenseParams {
             replay_dir: ".cache/llm-replay".into(),
             gateway_name: "deepseek".into(),
             gateway_deadline_ms: 8000,
+            round_trip_s: 0.0,
         }
     }
 }
@@ -551,6 +555,12 @@ impl Params {
         if c.knn == 0 {
             return Err("commonsense.knn: must be at least 1".into());
         }
+        if !(c.round_trip_s.is_finite() && (0.0..=60.0).contains(&c.round_trip_s)) {
+            return Err(format!(
+                "commonsense.round_trip_s: must lie in [0, 60] seconds, got {}",
+                c.round_trip_s
+            ));
+        }
         Ok(())
     }
 }
@@ -579,6 +589,8 @@ mod tests {
         assert!(e.to_string().contains("commonsense.backend"), "{e}");
         let e = Params::from_toml("[commonsense]\nreplay = \"maybe\"\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("commonsense.replay"), "{e}");
+        let e = Params::from_toml("[commonsense]\nround_trip_s = -1.5\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("commonsense.round_trip_s"), "{e}");
         let e = Params::from_toml("[commonsense]\ntable_weight = 2.0\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("commonsense.table_weight"), "{e}");
     }
