@@ -144,7 +144,8 @@ def test_an_episode_arrives_as_camera_grid_scene_and_log_messages(viewed):
     rooms = [t.text for s in decoded["/map/rooms"] for e in s.entities for t in e.texts]
     assert any(":" in r for r in rooms), "rooms are named from the F3DSG"
     decisions = [m.message for m in decoded["/planner/decisions"]]
-    assert decisions and decisions[0].startswith("step 1: "), decisions
+    # The viewer may join a few ticks late; every decision it saw names its step and reason.
+    assert decisions and all(d.startswith("step ") and " — " in d for d in decisions), decisions
     status = [m.message for m in decoded["/status"]]
     assert any(s.startswith("task done") for s in status), status
     poses = decoded["/robot/path"][-1].poses
