@@ -80,33 +80,31 @@ pub fn run(args: &ViewBenchArgs) -> Result<()> {
     let mut outcome_line = String::new();
     for pair in 0..args.pairs {
         let viewed_first = pair % 2 == 1;
-        {
-            for run_viewed in [viewed_first, !viewed_first] {
-                if run_viewed {
-                    let port = cmar_harness::net::free_port()?;
-                    let stop = Arc::new(AtomicBool::new(false));
-                    let client = spawn_client(port, stop.clone());
-                    let a = base(&[
-                        "--view".into(),
-                        port.to_string(),
-                        "--view-wait".into(),
-                        "30".into(),
-                    ])?;
-                    let o = run_zenoh(&a, &params, &episode)?;
-                    stop.store(true, Ordering::SeqCst);
-                    let r = client
-                        .join()
-                        .map_err(|_| anyhow!("the Foxglove client panicked"))??;
-                    if r.messages == 0 {
-                        bail!("the Foxglove client received nothing in pair {pair}");
-                    }
-                    viewed.push(o.wall_s);
-                    got.push(r);
-                    outcome_line = o.line();
-                } else {
-                    let o = run_zenoh(&plain_args, &params, &episode)?;
-                    plain.push(o.wall_s);
+        for run_viewed in [viewed_first, !viewed_first] {
+            if run_viewed {
+                let port = cmar_harness::net::free_port()?;
+                let stop = Arc::new(AtomicBool::new(false));
+                let client = spawn_client(port, stop.clone());
+                let a = base(&[
+                    "--view".into(),
+                    port.to_string(),
+                    "--view-wait".into(),
+                    "30".into(),
+                ])?;
+                let o = run_zenoh(&a, &params, &episode)?;
+                stop.store(true, Ordering::SeqCst);
+                let r = client
+                    .join()
+                    .map_err(|_| anyhow!("the Foxglove client panicked"))??;
+                if r.messages == 0 {
+                    bail!("the Foxglove client received nothing in pair {pair}");
                 }
+                viewed.push(o.wall_s);
+                got.push(r);
+                outcome_line = o.line();
+            } else {
+                let o = run_zenoh(&plain_args, &params, &episode)?;
+                plain.push(o.wall_s);
             }
         }
         eprintln!(

@@ -126,6 +126,16 @@ pub struct Recorder {
     path: PathBuf,
 }
 
+fn attachment(name: &str, media_type: &str, data: Vec<u8>) -> mcap::Attachment<'static> {
+    mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: name.into(),
+        media_type: media_type.into(),
+        data: std::borrow::Cow::Owned(data),
+    }
+}
+
 /// The contract version of a registry (`crate::contract::registry_json`).
 pub fn contract_version(registry: &str) -> Result<u32> {
     serde_json::from_str::<serde_json::Value>(registry)?
@@ -169,13 +179,11 @@ impl Recorder {
             name: "cmar".into(),
             metadata,
         })?;
-        writer.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: "contract_registry.json".into(),
-            media_type: "application/json".into(),
-            data: std::borrow::Cow::Owned(registry.into_bytes()),
-        })?;
+        writer.attach(&attachment(
+            "contract_registry.json",
+            "application/json",
+            registry.into_bytes(),
+        ))?;
         let state = Arc::new(Mutex::new(State {
             writer,
             channels: BTreeMap::new(),
@@ -216,13 +224,7 @@ impl Recorder {
     /// Adds an attachment (say, the parameters the nodes run with) to the file.
     pub fn attach(&self, name: &str, media_type: &str, data: Vec<u8>) -> Result<()> {
         let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
-        s.writer.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: name.into(),
-            media_type: media_type.into(),
-            data: std::borrow::Cow::Owned(data),
-        })?;
+        s.writer.attach(&attachment(name, media_type, data))?;
         Ok(())
     }
 

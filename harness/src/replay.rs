@@ -74,35 +74,41 @@ pub fn is_command(topic: &str) -> bool {
 /// recorder writes first, so a file cut short has it too; an error naming the file when
 /// it has none (not a `cmar record` file).
 pub fn recorded_metadata(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, String>> {
-    let records = mcap::read::LinearReader::new_with_options(bytes, IgnoreEndMagic.into())
-        .with_context(|| format!("{}: not an MCAP file", path.display()))?;
-    for record in records {
-        match record {
-            Ok(mcap::records::Record::Metadata(meta)) if meta.name == "cmar" => {
-                return Ok(meta.metadata)
-            }
-            Ok(_) => {}
-            // A cut file ends in a partial record: what came before is all there is.
-            Err(_) => break,
-        }
-    }
-    bail!(
-        "{}: no cmar metadata record: not a `cmar record` file",
-        path.display()
-    )
+    let meta = first_record(bytes, |record| match record {
+        mcap::records::Record::Metadata(meta) if meta.name == "cmar" => Some(meta.metadata),
+        _ => None,
+    })
+    .with_context(|| format!("{}: not an MCAP file", path.display()))?;
+    meta.ok_or_else(|| {
+        anyhow!(
+            "{}: no cmar metadata record: not a `cmar record` file",
+            path.display()
+        )
+    })
 }
 
 /// The data of the attachment `name`, when the recording has one (attachments come
 /// after the messages they were written among; a cut file keeps those before the cut).
 pub fn recorded_attachment(bytes: &[u8], name: &str) -> Result<Option<Vec<u8>>> {
+    first_record(bytes, |record| match record {
+        mcap::records::Record::Attachment { header, data, .. } if header.name == name => {
+            Some(data.into_owned())
+        }
+        _ => None,
+    })
+}
+
+/// The first record in file order that `pick` takes. A cut file ends in a partial record:
+/// what came before it is all there is.
+fn first_record<T>(
+    bytes: &[u8],
+    mut pick: impl FnMut(mcap::records::Record<'_>) -> Option<T>,
+) -> Result<Option<T>> {
     let records = mcap::read::LinearReader::new_with_options(bytes, IgnoreEndMagic.into())?;
     for record in records {
-        match record {
-            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.name == name => {
-                return Ok(Some(data.into_owned()))
-            }
-            Ok(_) => {}
-            Err(_) => break,
+        let Ok(record) = record else { break };
+        if let Some(found) = pick(record) {
+            return Ok(Some(found));
         }
     }
     Ok(None)
